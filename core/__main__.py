@@ -1,0 +1,78 @@
+"""Command line: ``python -m core field ...`` (see ``--help``).
+
+Errors are printed as one line on stderr with exit status 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="python -m core", description="Hypertexture core tools.")
+    sub = p.add_subparsers(dest="command", required=True)
+    f = sub.add_parser("field", help="compute and summarise the distance field of a volume")
+    f.add_argument("--volume", help="NRRD file (.nrrd/.nhdr); default: the built-in metaballs scene")
+    f.add_argument("--threshold", type=float, help="object = voxels >= threshold (default 0.5 for the built-in scene)")
+    f.add_argument("--method", default="exact", help="exact, vcvdt, vcvdt8, evdt, chamfer, cityblock, brute")
+    f.add_argument("--band", type=float, help="exact only up to this world distance (faster)")
+    f.add_argument("--isotropic", action="store_true", help="ignore the file's spacing; use unit voxels")
+    f.add_argument("--unsigned", action="store_true", help="no negative distances inside")
+    f.add_argument("--out", help="write the field as NRRD (written to a temporary name, then renamed)")
+    return p
+
+
+def _field(args):
+    from . import io, shapes
+    from .distance import distance_field, segment, surface_voxels
+    from .grid import Grid
+
+    if args.volume:
+        grid = io.read_volume(args.volume)
+        if args.threshold is None:
+            raise ValueError("--threshold is required with --volume")
+        name = args.volume
+    else:
+        grid, name = shapes.metaballs(), "built-in metaballs (96^3)"
+    threshold = 0.5 if args.threshold is None else args.threshold
+    if args.isotropic:
+        grid = Grid(grid.values, (1, 1, 1), grid.origin)
+    t0 = time.perf_counter()
+    d = distance_field(grid.values, threshold, method=args.method, spacing=grid.spacing,
+                       signed=not args.unsigned, band=args.band)
+    dt = time.perf_counter() - t0
+    mask = segment(grid.values, threshold)
+    surf = surface_voxels(mask)
+    fin = d[np.isfinite(d)]
+    n = d.size
+    print(f"source      {name}")
+    print(f"shape (zyx) {grid.shape}  spacing (zyx) {tuple(float(s) for s in grid.spacing)}")
+    print(f"threshold   {threshold}  object voxels {int(mask.sum())} ({100 * mask.mean():.2f}%)  "
+          f"surface voxels {int(surf.sum())}")
+    print(f"method      {args.method}" + (f"  band {args.band}" if args.band else ""))
+    print(f"time        {dt:.3f} s  ({n / dt / 1e6:.1f} Mvox/s)")
+    if fin.size:
+        print(f"distance    min {fin.min():.4f}  max {fin.max():.4f}  mean |d| {np.abs(fin).mean():.4f} (world units)")
+    if fin.size < n:
+        print(f"no surface  {n - fin.size} voxels are +-inf (no surface voxel anywhere)")
+    if args.out:
+        io.write_nrrd(args.out, Grid(d, grid.spacing, grid.origin))
+        print(f"wrote       {args.out}")
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "field":
+            _field(args)
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,296 @@
+"""Exact Euclidean distance transforms: separable lower envelopes, a band, and brute force.
+
+``edt_squared`` follows Felzenszwalb & Huttenlocher, "Distance transforms of sampled
+functions", Theory of Computing 8 (2012): one exact 1-D pass along x, then along y and z
+the lower envelope of the parabolas ``f(q) + w**2 (p - q)**2``. Each pass is vectorised
+over all lines of the axis at once (the stack of every line advances together, position by
+position), in chunks of lines so that temporaries stay small.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+# Stand-in for "no site on this line": finite, so envelope arithmetic never meets inf - inf.
+_BIG = 1e300
+_CHUNK_VOXELS = 1 << 20
+_THREADS = 2
+
+
+def row_pass(sites, w, out=None):
+    """Squared distance along the last axis to the nearest site in the same row.
+
+    ``sites`` is boolean (..., n); rows without a site give ``_BIG``. float64.
+    """
+    if out is None:
+        out = np.empty(sites.shape, dtype=np.float64)
+    d = _row_index_distance(sites, 1 << 29)
+    np.multiply(d, w, out=out)
+    np.multiply(out, out, out=out)
+    out[d >= (1 << 29)] = _BIG
+    return out
+
+
+def _envelope_lines(f, w, dst, scratch=None):
+    """Lower envelope along axis 0 of ``f`` (n, L) float64, all L lines at once, into ``dst``.
+
+    dst[p, l] = min_q f[q, l] + w**2 (p - q)**2 (cast to dst's dtype; ``_BIG`` -> inf when
+    dst is float32). ``f`` has one extra leading row (ignored), so that it shares row
+    numbers with the stacks below. Every position q pushes its parabola (``_BIG`` stands in for "no
+    site", so no line ever skips), which lets the stacks be linked lists in
+    position-major logs: parabola q lives in row q + 1 (left boundary ``z``, the row of
+    the parabola below it ``below``), so a push is a contiguous row write and the apex is
+    the row number minus one. Row 0 is a sentinel at apex -1 that every real parabola
+    beats; its boundary is NaN, so the pop test ``s <= z`` never removes it. The
+    envelope is read back from the top, p descending.
+    """
+    n, L = f.shape[0] - 1, f.shape[1]
+    w2 = w * w
+    w2x2 = 2.0 * w2
+    ar = np.arange(L)
+    g, z, below = _buffers(scratch, n + 1, L)
+    g[0] = np.inf
+    np.add(f[1:], w2 * np.arange(n, dtype=np.float64)[:, None] ** 2, out=g[1:])
+    z[0] = np.nan
+    gf, zf, bf = g.ravel(), z.ravel(), below.ravel()
+    top = np.zeros(L, dtype=np.int32)  # row of each line's top parabola
+    at = ar.copy()  # its flat index, top * L + line
+    for q in range(n):
+        gq = g[q + 1]
+        s = (gq - gf[at]) / (w2x2 * ((q + 1) - top))
+        pop = s <= zf[at]
+        if pop.any():
+            ii = np.flatnonzero(pop)
+            while ii.size:
+                t = bf[at[ii]]
+                top[ii] = t
+                a_ii = t * L + ii
+                at[ii] = a_ii
+                si = (gq[ii] - gf[a_ii]) / (w2x2 * ((q + 1) - t))
+                s[ii] = si
+                ii = ii[si <= zf[a_ii]]
+        below[q + 1] = top
+        z[q + 1] = s
+        top[:] = q + 1
+        np.add(ar, (q + 1) * L, out=at)
+    to_inf = dst.dtype != np.float64
+    ff = f.ravel()
+    for p in range(n - 1, -1, -1):
+        back = p <= zf[at]
+        if back.any():
+            ii = np.flatnonzero(back)
+            while ii.size:
+                t = bf[at[ii]]
+                top[ii] = t
+                a_ii = t * L + ii
+                at[ii] = a_ii
+                ii = ii[p <= zf[a_ii]]
+        d = ((p + 1) - top).astype(np.float64)
+        d *= d
+        d *= w2
+        d += ff[at]
+        if to_inf:
+            d[d >= _BIG * 0.5] = np.inf
+        dst[p] = d.reshape(dst.shape[1:])
+
+
+def _buffers(scratch, rows, L):
+    """(g, z, below) work arrays of shape (rows, L), reusing ``scratch`` (a dict) if given.
+
+    Reuse matters: fresh arrays this size cost more in page faults than the pass itself.
+    """
+    size = rows * L
+    if scratch is None:
+        scratch = {}
+    if scratch.get("size", 0) < size:
+        scratch.update(size=size, g=np.empty(size), z=np.empty(size), b=np.empty(size, dtype=np.int32))
+    return tuple(scratch[k][:size].reshape(rows, L) for k in ("g", "z", "b"))
+
+
+def _map_chunks(fn, items):
+    """Run ``fn`` over ``items`` on two threads: NumPy releases the GIL inside its loops."""
+    items = list(items)
+    if len(items) < 2 or _THREADS < 2:
+        for it in items:
+            fn(it)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(_THREADS) as ex:
+        for _ in ex.map(fn, items):
+            pass
+
+
+def envelope_pass(f, axis, w):
+    """In place: f <- min_q f[..q..] + w**2 (p - q)**2 along ``axis`` of a 3-D array.
+
+    float64 arrays keep ``_BIG`` for "no site"; float32 arrays hold inf there (each chunk
+    is computed in float64 and rounded once on the way back).
+    """
+    n = f.shape[axis]
+    g = np.moveaxis(f, axis, 0)  # view, (n, a, b)
+    a, b = g.shape[1], g.shape[2]
+    rows = max(1, min(a, _CHUNK_VOXELS // max(1, n * b)))
+
+    local = threading.local()
+
+    def work(r0):
+        if not hasattr(local, "scratch"):
+            local.scratch = {}
+        blk = g[:, r0:r0 + rows, :]
+        src = blk.reshape(n, -1)  # a copy when blk is a strided view
+        live = np.flatnonzero(src.min(axis=0) < _BIG * 0.5)
+        if live.size == 0:
+            return  # no site on any line: already "no site" everywhere
+        lines = np.empty((n + 1, live.size))
+        lines[1:] = src if live.size == src.shape[1] else src[:, live]
+        if f.dtype != np.float64:
+            np.minimum(lines, _BIG, out=lines)
+        if live.size == src.shape[1]:
+            _envelope_lines(lines, w, blk, local.scratch)
+        else:  # lines without any site stay as they are
+            out = np.empty((n, live.size), dtype=f.dtype)
+            _envelope_lines(lines, w, out, local.scratch)
+            rr, bb = np.divmod(live, b)
+            blk[:, rr, bb] = out
+
+    _map_chunks(work, range(0, a, rows))
+
+
+def _row_squared(sites, wx, dtype):
+    f = np.empty(sites.shape, dtype=dtype)
+    step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
+
+    def rows(z0):
+        blk = f[z0:z0 + step]
+        d = row_pass(sites[z0:z0 + step], wx)
+        if dtype != np.float64:
+            d[d >= _BIG * 0.5] = np.inf
+        blk[...] = d
+
+    _map_chunks(rows, range(0, sites.shape[0], step))
+    return f
+
+
+def edt_squared(sites, spacing):
+    """Exact squared Euclidean distance from every voxel to the nearest True voxel of ``sites``.
+
+    ``spacing`` is (z, y, x). Voxels with no site anywhere get ``inf``. float64 throughout.
+    """
+    wz, wy, wx = (float(s) for s in spacing)
+    f = _row_squared(sites, wx, np.float64)
+    envelope_pass(f, 1, wy)
+    envelope_pass(f, 0, wz)
+    f[f >= _BIG * 0.5] = np.inf
+    return f
+
+
+def edt(sites, spacing):
+    """Exact Euclidean distance (float32) to the nearest True voxel of ``sites``; inf if none.
+
+    Between passes the squared distances are held in float32 (exact integers up to 2**24,
+    so exact for unit voxels up to 4096 voxels apart; otherwise within 1 part in 1e7), and
+    every envelope is computed in float64: about 4 bytes per voxel plus bounded chunks.
+    """
+    wz, wy, wx = (float(s) for s in spacing)
+    f = _row_squared(sites, wx, np.float32)
+    envelope_pass(f, 1, wy)
+    envelope_pass(f, 0, wz)
+    return np.sqrt(f, out=f)
+
+
+def _window_lines(g, w, radius, cap):
+    """In place on a (n, ...) block: g <- min(cap, min_{|t|<=radius} g[p+t] + (w t)**2)."""
+    src = g.copy()
+    tmp = np.empty_like(src)
+    n = g.shape[0]
+    for t in range(1, min(radius, n - 1) + 1):
+        c = g.dtype.type((w * t) ** 2)
+        np.add(src[:-t], c, out=tmp[:-t])
+        np.minimum(g[t:], tmp[:-t], out=g[t:])
+        np.add(src[t:], c, out=tmp[t:])
+        np.minimum(g[:-t], tmp[t:], out=g[:-t])
+    np.minimum(g, cap, out=g)
+
+
+def edt_squared_band(sites, spacing, band):
+    """Squared distances, exact where the true distance is <= ``band``, else exactly band**2.
+
+    Every partial result is capped at ``band**2``. The nearest site of a voxel within the
+    band lies within ``band`` along each axis, so a min over a +-band window per axis is
+    exact there; everywhere else each pass yields the cap, which is a lower bound of the
+    true value. The work is a few whole-array operations per voxel of window, independent
+    of how far the far voxels are. float32 is exact enough: values never exceed band**2.
+    """
+    sp = np.asarray(spacing, dtype=np.float64)
+    cap = np.float32(float(band) ** 2)
+    f = np.empty(sites.shape, dtype=np.float32)
+    nz = sites.shape[0]
+    step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
+    rx = int(np.floor(band / sp[2])) + 1
+
+    def rows(z0):
+        d = _row_index_distance(sites[z0:z0 + step], rx)
+        blk = f[z0:z0 + step]
+        np.multiply(d, np.float32(sp[2]), out=blk)
+        np.multiply(blk, blk, out=blk)
+        np.minimum(blk, cap, out=blk)
+
+    _map_chunks(rows, range(0, nz, step))
+    for axis in (1, 0):
+        radius = int(np.floor(band / sp[axis]))
+        if radius <= 0:
+            continue
+        g = np.moveaxis(f, axis, 0)
+        other = 1  # chunk along one of the axes not being windowed
+        m = g.shape[other]
+        cstep = max(1, _CHUNK_VOXELS // max(1, g.size // max(1, m)))
+
+        def work(c0, g=g, other=other, axis=axis, radius=radius, cstep=cstep):
+            sl = [slice(None)] * 3
+            sl[other] = slice(c0, c0 + cstep)
+            _window_lines(g[tuple(sl)], sp[axis], radius, cap)
+
+        _map_chunks(work, range(0, m, cstep))
+    return f
+
+
+def _row_index_distance(sites, limit):
+    """Distance in voxels along the last axis to the nearest site, clipped at ``limit``."""
+    n = sites.shape[-1]
+    big = np.int32(1 << 30)
+    i = np.arange(n, dtype=np.int32)
+    left = np.where(sites, i, -big)
+    np.maximum.accumulate(left, axis=-1, out=left)
+    right = np.where(sites[..., ::-1], i[::-1], big)
+    np.minimum.accumulate(right, axis=-1, out=right)
+    np.subtract(i, left, out=left)
+    np.subtract(right[..., ::-1], i, out=right)
+    np.minimum(left, right, out=left)
+    np.minimum(left, limit, out=left)
+    return left
+
+
+def brute_squared(sites, spacing, max_pairs=2e9):
+    """All-pairs reference: squared distance from each voxel to every site, minimised.
+
+    For small volumes and tests only; refuses work above ``max_pairs`` voxel-site pairs.
+    """
+    sp = np.asarray(spacing, dtype=np.float64)
+    pts = np.argwhere(sites).astype(np.float64) * sp
+    n_vox = sites.size
+    if pts.shape[0] == 0:
+        return np.full(sites.shape, np.inf)
+    pairs = float(n_vox) * pts.shape[0]
+    if pairs > max_pairs:
+        raise ValueError(
+            f"method='brute' would compare {n_vox} voxels with {pts.shape[0]} surface voxels "
+            f"({pairs:.3g} pairs, limit {max_pairs:.3g}); use method='exact' for volumes this large")
+    grid = np.indices(sites.shape).reshape(3, -1).T.astype(np.float64) * sp
+    out = np.empty(n_vox)
+    step = max(1, int(4_000_000 // pts.shape[0]))
+    for i in range(0, n_vox, step):
+        q = grid[i:i + step]
+        d = q[:, None, :] - pts[None, :, :]
+        out[i:i + step] = np.einsum("ijk,ijk->ij", d, d).min(axis=1)
+    return out.reshape(sites.shape)

@@ -1,0 +1,111 @@
+"""A regular voxel grid: values plus the map between array indices and world space.
+
+Arrays are stored in (z, y, x) order with x fastest, as CT data is. ``spacing`` and
+``origin`` follow the array's axis order, as ``scipy.ndimage``'s ``sampling`` does, while
+world points are ordinary (x, y, z) triples. The grid does the swap, so callers never do.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def as_spacing(spacing, name="spacing", ndim=3):
+    """Validate a per-axis voxel size given in array (z, y, x) order; return a float64 array."""
+    s = np.asarray(spacing, dtype=np.float64)
+    if s.ndim == 0:
+        s = np.full(ndim, float(s))
+    if s.shape != (ndim,):
+        raise ValueError(f"{name} must be a number or {ndim} numbers in (z, y, x) order, got {spacing!r}")
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError(f"{name} must be finite and > 0 on every axis, got {tuple(s.tolist())}")
+    return s
+
+
+@dataclass
+class Grid:
+    """Voxel values with their world placement.
+
+    Attributes
+    ----------
+    values : ndarray, shape (nz, ny, nx)
+    spacing : (3,) float, voxel size along (z, y, x)
+    origin : (3,) float, world position of voxel (0, 0, 0)'s centre, in (z, y, x) order
+    """
+
+    values: np.ndarray
+    spacing: np.ndarray = field(default_factory=lambda: np.ones(3))
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        self.values = np.asarray(self.values)
+        if self.values.ndim != 3:
+            raise ValueError(f"Grid values must be 3-D (z, y, x), got shape {self.values.shape}")
+        self.spacing = as_spacing(self.spacing)
+        o = np.asarray(self.origin, dtype=np.float64)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"origin must be 3 finite numbers in (z, y, x) order, got {self.origin!r}")
+        self.origin = o
+
+    @property
+    def shape(self):
+        return self.values.shape
+
+    def index_to_world(self, index):
+        """Continuous (z, y, x) indices, shape (..., 3) -> world (x, y, z) points."""
+        idx = np.asarray(index, dtype=np.float64)
+        zyx = self.origin + idx * self.spacing
+        return zyx[..., ::-1]
+
+    def world_to_index(self, points):
+        """World (x, y, z) points, shape (..., 3) -> continuous (z, y, x) indices."""
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape[-1] != 3:
+            raise ValueError(f"points must have shape (..., 3) in (x, y, z) order, got {p.shape}")
+        return (p[..., ::-1] - self.origin) / self.spacing
+
+    def bounds(self):
+        """World-space box (lo, hi) of the voxel centres, each an (x, y, z) array."""
+        lo = self.index_to_world(np.zeros(3))
+        hi = self.index_to_world(np.array(self.shape, dtype=np.float64) - 1)
+        return np.minimum(lo, hi), np.maximum(lo, hi)
+
+    def sample(self, points, outside=np.nan):
+        """Trilinear interpolation of ``values`` at world (x, y, z) points.
+
+        Points outside the box of voxel centres get ``outside``. Returns float64 with the
+        shape of ``points`` minus its last axis.
+        """
+        idx = self.world_to_index(points)
+        flat = idx.reshape(-1, 3)
+        out = trilinear(self.values, flat, outside)
+        return out.reshape(idx.shape[:-1])
+
+
+def trilinear(values, idx, outside=np.nan):
+    """Trilinear interpolation of a 3-D array at continuous (z, y, x) indices, shape (n, 3)."""
+    v = np.asarray(values)
+    shape = np.array(v.shape)
+    idx = np.asarray(idx, dtype=np.float64)
+    inside = np.all((idx >= 0) & (idx <= shape - 1), axis=1)
+    out = np.full(idx.shape[0], outside, dtype=np.float64)
+    if not inside.any():
+        return out
+    q = idx[inside]
+    # Clamp the base corner so points on the far face interpolate inside the last cell.
+    base = np.minimum(np.floor(q).astype(np.intp), np.maximum(shape - 2, 0))
+    t = q - base
+    z0, y0, x0 = base.T
+    z1 = np.minimum(z0 + 1, shape[0] - 1)
+    y1 = np.minimum(y0 + 1, shape[1] - 1)
+    x1 = np.minimum(x0 + 1, shape[2] - 1)
+    tz, ty, tx = t.T
+    c00 = v[z0, y0, x0] * (1 - tx) + v[z0, y0, x1] * tx
+    c01 = v[z0, y1, x0] * (1 - tx) + v[z0, y1, x1] * tx
+    c10 = v[z1, y0, x0] * (1 - tx) + v[z1, y0, x1] * tx
+    c11 = v[z1, y1, x0] * (1 - tx) + v[z1, y1, x1] * tx
+    c0 = c00 * (1 - ty) + c01 * ty
+    c1 = c10 * (1 - ty) + c11 * ty
+    out[inside] = c0 * (1 - tz) + c1 * tz
+    return out

@@ -1,0 +1,32 @@
+"""The command line: the built-in default runs, errors are one line on stderr."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from core.io import read_nrrd
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "core", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_default_field_summary_and_output(tmp_path):
+    out = tmp_path / "f.nrrd"
+    r = run("field", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "built-in metaballs" in r.stdout and "surface voxels" in r.stdout
+    g = read_nrrd(out)
+    assert g.shape == (96, 96, 96) and (g.values < 0).any() and (g.values > 0).any()
+
+
+def test_errors_are_one_line_without_traceback(tmp_path):
+    for args in (["field", "--volume", str(tmp_path / "missing.nhdr"), "--threshold", "1"],
+                 ["field", "--method", "nope"],
+                 ["field", "--band", "-1"]):
+        r = run(*args)
+        assert r.returncode == 2
+        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

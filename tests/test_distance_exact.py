@@ -1,0 +1,164 @@
+"""The exact transform against SciPy and brute force; the band; hard cases and bad input."""
+import numpy as np
+import pytest
+import scipy.ndimage as ndi
+from conftest import dataset
+
+from core.distance import METHODS, distance_field, segment, surface_voxels, unsigned_distance
+from core.distance.exact import brute_squared, edt_squared
+from core.distance.surface import classify
+from core.io import read_nrrd
+
+
+def scipy_signed(mask, spacing):
+    s0 = surface_voxels(mask)
+    return ndi.distance_transform_edt(~s0, sampling=spacing) * classify(mask, s0)
+
+
+@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1, 1, 10), (10, 1, 1)])
+def test_exact_matches_scipy_on_random_volumes(rng, spacing):
+    for _ in range(4):
+        shape = tuple(rng.integers(5, 40, 3))
+        mask = rng.random(shape) < rng.uniform(0.01, 0.4)
+        d = distance_field(mask, method="exact", spacing=spacing)
+        ref = scipy_signed(mask, spacing)
+        assert d.dtype == np.float32
+        np.testing.assert_allclose(d, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_brute_agrees_with_exact_and_scipy(rng):
+    for spacing in [(1, 1, 1), (1.5, 0.5, 1.0)]:
+        mask = rng.random((9, 11, 13)) < 0.15
+        b = distance_field(mask, method="brute", spacing=spacing)
+        e = distance_field(mask, method="exact", spacing=spacing)
+        np.testing.assert_allclose(b, e, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(b, scipy_signed(mask, spacing), rtol=1e-5, atol=1e-5)
+
+
+def test_exact_squared_is_bitwise_scipy_for_integer_geometry(rng):
+    mask = rng.random((30, 40, 50)) < 0.02
+    ours = edt_squared(mask, (1, 1, 1))
+    theirs = ndi.distance_transform_edt(~mask) ** 2
+    assert np.array_equal(ours, np.round(theirs))
+
+
+def test_exact_on_the_cthead_matches_scipy():
+    g = read_nrrd(dataset("volumes", "unc_cthead_8bit.nhdr"))
+    mask = segment(g.values, 150.5)
+    for spacing in [(1, 1, 1), tuple(g.spacing)]:
+        d = distance_field(g.values, 150.5, spacing=spacing)
+        np.testing.assert_allclose(d, scipy_signed(mask, spacing), rtol=1e-5, atol=1e-4)
+
+
+def test_exact_on_headsq_with_file_spacing():
+    g = read_nrrd(dataset("volumes", "vtk_headsq.nhdr"))
+    out = distance_field(g, 1000)
+    assert tuple(out.spacing) == (1.5, 3.2, 3.2)
+    np.testing.assert_allclose(out.values, scipy_signed(g.values >= 1000, g.spacing), rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("band", [0.5, 1.0, 2.5, 6.0])
+@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 0.5)])
+def test_band_is_exact_inside_and_a_lower_bound_outside(rng, band, spacing):
+    mask = rng.random((24, 30, 36)) < 0.01
+    mask[8:16, 10:20, 12:24] = True
+    exact = distance_field(mask, spacing=spacing)
+    d = distance_field(mask, spacing=spacing, band=band)
+    near = np.abs(exact) <= band
+    np.testing.assert_allclose(d[near], exact[near], rtol=1e-5, atol=1e-5)
+    far = ~near
+    assert np.array_equal(np.sign(d[far]), np.sign(exact[far]))
+    assert np.all(np.abs(d[far]) >= band * (1 - 1e-6))
+    assert np.all(np.abs(d[far]) <= np.abs(exact[far]) * (1 + 1e-6))
+
+
+def test_empty_volume_is_plus_infinity():
+    d = distance_field(np.zeros((4, 5, 6)), 0.5)
+    assert np.all(d == np.inf)
+    for m in METHODS:
+        assert np.all(unsigned_distance(np.zeros((3, 4, 5), bool), method=m) == np.inf)
+
+
+def test_threshold_above_maximum_is_no_surface():
+    v = np.arange(60, dtype=np.uint8).reshape(3, 4, 5)
+    assert np.all(distance_field(v, 200) == np.inf)
+
+
+def test_full_volume_is_minus_infinity():
+    # The border is no surface, so a volume that is all object has no surface at all.
+    d = distance_field(np.ones((4, 5, 6), bool))
+    assert np.all(d == -np.inf)
+
+
+def test_single_voxel_is_its_own_surface():
+    mask = np.zeros((7, 8, 9), bool)
+    mask[3, 4, 5] = True
+    sp = (2.0, 1.0, 0.5)
+    idx = np.indices(mask.shape).astype(float)
+    truth = np.sqrt(sum(((idx[i] - c) * sp[i]) ** 2 for i, c in enumerate((3, 4, 5))))
+    for m in ("exact", "brute", "evdt", "vcvdt", "vcvdt8"):
+        np.testing.assert_allclose(distance_field(mask, spacing=sp, method=m), truth, rtol=1e-6, atol=1e-6)
+
+
+def test_object_touching_the_border_is_open_there():
+    mask = np.zeros((6, 7, 8), bool)
+    mask[:, :, :3] = True  # fills x < 3, touching five faces of the array
+    d = distance_field(mask)
+    x = np.arange(8)
+    expected = np.where(x < 2, -(2 - x), x - 2).astype(np.float32)
+    np.testing.assert_array_equal(d, np.broadcast_to(expected, mask.shape))
+
+
+def test_thin_sheet_and_line():
+    sheet = np.zeros((9, 10, 11), bool)
+    sheet[:, 4, :] = True  # one voxel thick: all surface, no inside
+    d = distance_field(sheet, spacing=(1, 3, 1))
+    np.testing.assert_allclose(d[0, :, 0], 3.0 * np.abs(np.arange(10) - 4))
+    line = np.zeros((9, 10, 11), bool)
+    line[:, 4, 5] = True
+    d = distance_field(line)
+    yy, xx = np.mgrid[:10, :11]
+    np.testing.assert_allclose(d[5], np.hypot(yy - 4, xx - 5), rtol=1e-6)
+
+
+def test_non_contiguous_fortran_and_dtypes(rng):
+    base = (rng.random((20, 22, 24)) * 255).astype(np.uint8)
+    ref = distance_field(base, 200)
+    np.testing.assert_array_equal(distance_field(np.asfortranarray(base), 200), ref)
+    big = np.zeros((40, 22, 48), np.uint8)
+    big[::2, :, ::2] = base
+    np.testing.assert_array_equal(distance_field(big[::2, :, ::2], 200), ref)
+    for dt in (np.int16, np.int32, np.uint16, np.float32, np.float64):
+        np.testing.assert_array_equal(distance_field(base.astype(dt), 200), ref)
+
+
+def test_threshold_is_inclusive():
+    v = np.zeros((5, 5, 5))
+    v[2, 2, 2] = 0.5
+    assert distance_field(v, 0.5)[2, 2, 2] == 0
+    assert np.all(distance_field(v, 0.5000001) == np.inf)
+
+
+@pytest.mark.parametrize("call, words", [
+    (lambda: distance_field(np.zeros((4, 4))), "3-D"),
+    (lambda: distance_field(np.zeros((4, 4, 4, 4))), "3-D"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, spacing=(1, 0, 1)), "spacing"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, spacing=(1, -2, 1)), "spacing"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, spacing=(1, 1)), "spacing"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, method="euclid"), "method"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, band=0), "band"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), 0.5, band=-1), "band"),
+    (lambda: distance_field(np.zeros((4, 4, 4))), "threshold"),
+    (lambda: distance_field(np.full((4, 4, 4), np.nan), 0.5), "NaN"),
+    (lambda: distance_field(np.zeros((4, 4, 4)), float("nan")), "threshold"),
+])
+def test_bad_input_names_the_parameter(call, words):
+    with pytest.raises(ValueError, match=words):
+        call()
+
+
+def test_brute_refuses_large_volumes():
+    mask = np.zeros((200, 200, 200), bool)
+    mask[::4, ::4, ::4] = True
+    with pytest.raises(ValueError, match="method='exact'"):
+        brute_squared(mask, (1, 1, 1))

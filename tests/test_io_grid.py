@@ -1,0 +1,106 @@
+"""Volume files (raw, NRRD) and the grid's index/world conventions."""
+import gzip
+
+import numpy as np
+import pytest
+from conftest import dataset
+
+from core.grid import Grid
+from core.io import read_nrrd, read_raw, read_volume, write_nrrd
+
+
+def test_raw_round_trip_with_byte_order_and_gzip(tmp_path, rng):
+    v = rng.integers(-3000, 3000, (5, 6, 7)).astype(np.int16)
+    (tmp_path / "be.raw").write_bytes(v.astype(">i2").tobytes())
+    g = read_raw(tmp_path / "be.raw", (5, 6, 7), "int16", "big", spacing=(2, 1, 0.5))
+    assert np.array_equal(g.values, v) and g.values.dtype == np.int16
+    assert tuple(g.spacing) == (2, 1, 0.5)
+    (tmp_path / "le.raw.gz").write_bytes(gzip.compress(v.tobytes()))
+    assert np.array_equal(read_raw(tmp_path / "le.raw.gz", (5, 6, 7), "int16").values, v)
+
+
+def test_truncated_raw_names_expected_and_actual_sizes(tmp_path):
+    (tmp_path / "t.raw").write_bytes(b"\0" * 100)
+    with pytest.raises(ValueError, match=r"expected 210 bytes .* found 100 \(file is truncated\)"):
+        read_raw(tmp_path / "t.raw", (5, 6, 7), "uint8")
+    with pytest.raises(ValueError, match="found 300"):
+        (tmp_path / "l.raw").write_bytes(b"\0" * 300)
+        read_raw(tmp_path / "l.raw", (5, 6, 7), "uint8")
+
+
+@pytest.mark.parametrize("encoding", ["raw", "gzip"])
+def test_nrrd_round_trip_attached(tmp_path, rng, encoding):
+    g = Grid(rng.random((4, 5, 6)).astype(np.float32), (2.0, 1.0, 0.25), (10.0, -1.0, 3.0))
+    write_nrrd(tmp_path / "a.nrrd", g, encoding)
+    h = read_nrrd(tmp_path / "a.nrrd")
+    assert np.array_equal(h.values, g.values)
+    assert np.allclose(h.spacing, g.spacing) and np.allclose(h.origin, g.origin)
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+@pytest.mark.parametrize("encoding, data", [("raw", lambda b: b), ("gzip", gzip.compress)])
+def test_nrrd_detached_header(tmp_path, encoding, data):
+    v = np.arange(2 * 3 * 4, dtype="<u2").reshape(2, 3, 4)
+    (tmp_path / "v.bin").write_bytes(data(v.tobytes()))
+    (tmp_path / "v.nhdr").write_text(
+        "NRRD0004\n# comment\ntype: unsigned short\ndimension: 3\nsizes: 4 3 2\n"
+        f"spacings: 0.5 0.5 3\nendian: little\nencoding: {encoding}\ndata file: v.bin\n")
+    g = read_volume(tmp_path / "v.nhdr")
+    assert np.array_equal(g.values, v) and tuple(g.spacing) == (3, 0.5, 0.5)
+
+
+def test_nrrd_errors_are_clear(tmp_path):
+    (tmp_path / "bad.nrrd").write_bytes(b"hello")
+    with pytest.raises(ValueError, match="not an NRRD"):
+        read_nrrd(tmp_path / "bad.nrrd")
+    (tmp_path / "short.nhdr").write_text(
+        "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\ndata file: short.raw\n")
+    (tmp_path / "short.raw").write_bytes(b"\0" * 10)
+    with pytest.raises(ValueError, match="expected 24 bytes for 4 x 3 x 2 voxels"):
+        read_nrrd(tmp_path / "short.nhdr")
+    (tmp_path / "gone.nhdr").write_text(
+        "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\ndata file: gone.raw\n")
+    with pytest.raises(ValueError, match="not found"):
+        read_nrrd(tmp_path / "gone.nhdr")
+    (tmp_path / "nosize.nhdr").write_text("NRRD0004\ntype: uint8\ndimension: 3\nencoding: raw\n\n")
+    with pytest.raises(ValueError, match="sizes"):
+        read_nrrd(tmp_path / "nosize.nhdr")
+
+
+def test_shared_datasets_load_with_their_spacing():
+    g = read_nrrd(dataset("volumes", "unc_cthead_8bit.nhdr"))
+    assert g.shape == (99, 256, 256) and g.values.dtype == np.uint8 and tuple(g.spacing) == (2, 1, 1)
+    h = read_nrrd(dataset("volumes", "vtk_headsq.nhdr"))
+    assert h.shape == (93, 64, 64) and h.values.dtype == np.int16 and tuple(h.spacing) == (1.5, 3.2, 3.2)
+    assert h.values.max() > 1000
+
+
+def test_grid_index_world_swap_and_round_trip(rng):
+    g = Grid(np.zeros((4, 5, 6)), spacing=(2.0, 1.0, 0.5), origin=(10.0, 20.0, 30.0))
+    # Index (z, y, x) = (1, 2, 3) -> world x = 30 + 3*0.5, y = 20 + 2, z = 10 + 2.
+    assert np.allclose(g.index_to_world([1, 2, 3]), [31.5, 22.0, 12.0])
+    p = rng.random((10, 3)) * 5
+    assert np.allclose(g.index_to_world(g.world_to_index(p)), p)
+    lo, hi = g.bounds()
+    assert np.allclose(lo, [30, 20, 10]) and np.allclose(hi, [32.5, 24, 16])
+
+
+def test_trilinear_sampling_is_exact_on_linear_functions(rng):
+    idx = np.indices((5, 6, 7)).astype(float)
+    vals = 1.5 * idx[0] - 2.0 * idx[1] + 0.25 * idx[2] + 3
+    g = Grid(vals, spacing=(2.0, 1.0, 0.5), origin=(1.0, 2.0, 3.0))
+    q = rng.random((50, 3)) * [4, 5, 6]  # continuous (z, y, x) indices inside
+    expect = 1.5 * q[:, 0] - 2.0 * q[:, 1] + 0.25 * q[:, 2] + 3
+    assert np.allclose(g.sample(g.index_to_world(q)), expect)
+    corner = g.index_to_world([4, 5, 6])
+    assert np.isclose(g.sample(corner[None])[0], vals[4, 5, 6])
+    assert np.isnan(g.sample(g.index_to_world([[-0.1, 0, 0]]))[0])
+
+
+def test_grid_rejects_bad_geometry():
+    with pytest.raises(ValueError, match="3-D"):
+        Grid(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="spacing"):
+        Grid(np.zeros((3, 3, 3)), spacing=(1, 0, 1))
+    with pytest.raises(ValueError, match="origin"):
+        Grid(np.zeros((3, 3, 3)), origin=(0, 0))
