@@ -12,24 +12,11 @@ import threading
 
 import numpy as np
 
-# Stand-in for "no site on this line": finite, so envelope arithmetic never meets inf - inf.
-_BIG = 1e300
-_CHUNK_VOXELS = 1 << 20
+# Stand-in for "no site on this line": finite, so envelope arithmetic never meets inf - inf,
+# and representable in float32, so float32 intermediates can carry it.
+_BIG = 1e30
+_CHUNK_VOXELS = 3 << 19
 _THREADS = 2
-
-
-def row_pass(sites, w, out=None):
-    """Squared distance along the last axis to the nearest site in the same row.
-
-    ``sites`` is boolean (..., n); rows without a site give ``_BIG``. float64.
-    """
-    if out is None:
-        out = np.empty(sites.shape, dtype=np.float64)
-    d = _row_index_distance(sites, 1 << 29)
-    np.multiply(d, w, out=out)
-    np.multiply(out, out, out=out)
-    out[d >= (1 << 29)] = _BIG
-    return out
 
 
 def _envelope_lines(f, w, dst, scratch=None):
@@ -53,8 +40,9 @@ def _envelope_lines(f, w, dst, scratch=None):
     g[0] = np.inf
     np.add(f[1:], w2 * np.arange(n, dtype=np.float64)[:, None] ** 2, out=g[1:])
     z[0] = np.nan
+    rowL = np.arange(n + 1, dtype=np.intp) * L
     gf, zf, bf = g.ravel(), z.ravel(), below.ravel()
-    top = np.zeros(L, dtype=np.int32)  # row of each line's top parabola
+    top = np.zeros(L, dtype=np.int16)  # row of each line's top parabola
     at = ar.copy()  # its flat index, top * L + line
     for q in range(n):
         gq = g[q + 1]
@@ -65,7 +53,7 @@ def _envelope_lines(f, w, dst, scratch=None):
             while ii.size:
                 t = bf[at[ii]]
                 top[ii] = t
-                a_ii = t * L + ii
+                a_ii = rowL[t] + ii
                 at[ii] = a_ii
                 si = (gq[ii] - gf[a_ii]) / (w2x2 * ((q + 1) - t))
                 s[ii] = si
@@ -83,7 +71,7 @@ def _envelope_lines(f, w, dst, scratch=None):
             while ii.size:
                 t = bf[at[ii]]
                 top[ii] = t
-                a_ii = t * L + ii
+                a_ii = rowL[t] + ii
                 at[ii] = a_ii
                 ii = ii[p <= zf[a_ii]]
         d = ((p + 1) - top).astype(np.float64)
@@ -104,7 +92,8 @@ def _buffers(scratch, rows, L):
     if scratch is None:
         scratch = {}
     if scratch.get("size", 0) < size:
-        scratch.update(size=size, g=np.empty(size), z=np.empty(size), b=np.empty(size, dtype=np.int32))
+        # int16 row links: lines are at most 32766 voxels long (checked by envelope_pass).
+        scratch.update(size=size, g=np.empty(size), z=np.empty(size), b=np.empty(size, dtype=np.int16))
     return tuple(scratch[k][:size].reshape(rows, L) for k in ("g", "z", "b"))
 
 
@@ -138,35 +127,42 @@ def envelope_pass(f, axis, w):
         if not hasattr(local, "scratch"):
             local.scratch = {}
         blk = g[:, r0:r0 + rows, :]
-        src = blk.reshape(n, -1)  # a copy when blk is a strided view
-        live = np.flatnonzero(src.min(axis=0) < _BIG * 0.5)
+        live = np.flatnonzero(blk.min(axis=0).ravel() < _BIG * 0.5)
         if live.size == 0:
             return  # no site on any line: already "no site" everywhere
-        lines = np.empty((n + 1, live.size))
-        lines[1:] = src if live.size == src.shape[1] else src[:, live]
-        if f.dtype != np.float64:
-            np.minimum(lines, _BIG, out=lines)
-        if live.size == src.shape[1]:
-            _envelope_lines(lines, w, blk, local.scratch)
+        lines = np.empty((n + 1, live.size), dtype=f.dtype)
+        if live.size == blk.shape[1] * b:
+            lines[1:].reshape(blk.shape)[...] = blk
+            dst = blk
         else:  # lines without any site stay as they are
-            out = np.empty((n, live.size), dtype=f.dtype)
-            _envelope_lines(lines, w, out, local.scratch)
             rr, bb = np.divmod(live, b)
-            blk[:, rr, bb] = out
+            lines[1:] = blk[:, rr, bb]
+            dst = np.empty((n, live.size), dtype=f.dtype)
+        if f.dtype != np.float64:
+            np.minimum(lines, _BIG, out=lines)  # inf -> _BIG
+        _envelope_lines(lines, w, dst, local.scratch)
+        if dst is not blk:
+            blk[:, rr, bb] = dst
 
     _map_chunks(work, range(0, a, rows))
 
 
 def _row_squared(sites, wx, dtype):
+    """Squared distance along x to the nearest site of the row, in ``dtype``.
+
+    float64 marks "no site" with ``_BIG``, float32 with inf. Chunked over z for cache.
+    """
     f = np.empty(sites.shape, dtype=dtype)
-    step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
+    step = max(1, (_CHUNK_VOXELS // 8) // max(1, sites[0].size))
+    none = np.inf if dtype == np.float32 else _BIG
+    far = (1 << 13) if sites.shape[-1] < 8000 else (1 << 29)
 
     def rows(z0):
         blk = f[z0:z0 + step]
-        d = row_pass(sites[z0:z0 + step], wx)
-        if dtype != np.float64:
-            d[d >= _BIG * 0.5] = np.inf
-        blk[...] = d
+        d = _row_index_distance(sites[z0:z0 + step], far)
+        np.multiply(d, dtype(wx), out=blk, casting="unsafe")
+        np.multiply(blk, blk, out=blk)
+        blk[d >= far] = none
 
     _map_chunks(rows, range(0, sites.shape[0], step))
     return f
@@ -258,8 +254,9 @@ def edt_squared_band(sites, spacing, band):
 def _row_index_distance(sites, limit):
     """Distance in voxels along the last axis to the nearest site, clipped at ``limit``."""
     n = sites.shape[-1]
-    big = np.int32(1 << 30)
-    i = np.arange(n, dtype=np.int32)
+    small = n < 8000 and limit < (1 << 14)  # int16 halves the memory traffic
+    big = np.int16(1 << 14) if small else np.int32(1 << 30)
+    i = np.arange(n, dtype=np.int16 if small else np.int32)
     left = np.where(sites, i, -big)
     np.maximum.accumulate(left, axis=-1, out=left)
     right = np.where(sites[..., ::-1], i[::-1], big)

@@ -65,6 +65,7 @@ class _Slice:
         w2[:3] = np.asarray(spacing, dtype=np.float64) ** 2
         self.w2 = w2
         self.off = {"-x": -1, "+x": 1, "-y": -self.W, "+y": self.W, "z": 0}
+        self.dyx = {"-x": (0, -1), "+x": (0, 1), "-y": (-1, 0), "+y": (1, 0), "z": (0, 0)}
         self.slot = np.empty(self.M, dtype=np.intp)  # scratch for de-duplication
 
     def set_z(self, z):
@@ -77,12 +78,18 @@ class _Slice:
         The int16 difference may wrap for the sentinel (32767 - (-1)); its square is the
         same either way. The sum runs in the fixed order (z + y) + x.
         """
-        d = (packed.view(np.int16).reshape(-1, 4) - Pi.view(np.int16).reshape(-1, 4)).astype(np.float32)
+        c4 = packed.view(np.int16).reshape(packed.shape + (4,))
+        p4 = Pi.view(np.int16).reshape(Pi.shape + (4,))
+        d = (c4 - p4).astype(np.float32)
         d *= d
         d *= self.w2
-        out = d[:, 0] + d[:, 1]
-        out += d[:, 2]
+        out = d[..., 0] + d[..., 1]
+        out += d[..., 2]
         return out
+
+    def interior_view(self, a, dy=0, dx=0):
+        """The (ny, nx) interior of a padded slice array, shifted by (dy, dx)."""
+        return a.reshape(self.ny + 2, self.nx + 2)[1 + dy:self.ny + 1 + dy, 1 + dx:self.nx + 1 + dx]
 
 
 def pack(z, y, x):
@@ -140,23 +147,28 @@ def _relax(geo, S0, D0, layers, S_nb=None):
         for l, (base, cands) in enumerate(layers):
             if not pending[l]:
                 continue
-            idx = _dedupe(pending[l], geo)
+            full = any(part is geo.inner_idx for part in pending[l])
+            idx = geo.inner_idx if full else _dedupe(pending[l], geo)
             pending[l] = []
             if idx.size == 0:
                 continue
-            bS = srcS(base)[idx]
-            bD = srcD(base)[idx]
-            Pi = geo.P[idx]
+            if full:  # every voxel: shifted views instead of gathers
+                at = geo.interior_view
+                bS, bD, Pi, old = at(srcS(base)), at(srcD(base)), at(geo.P), at(S[l])
+                cand = lambda src, name: at(srcS(src), *geo.dyx[name])
+            else:
+                bS, bD, Pi, old = srcS(base)[idx], srcD(base)[idx], geo.P[idx], S[l][idx]
+                cand = lambda src, name: srcS(src)[idx + geo.off[name]]
             for src, name in cands:
-                c = srcS(src)[idx + geo.off[name]]
+                c = cand(src, name)
                 d = geo.dist(c, Pi)
                 better = d < bD
                 bD = np.minimum(bD, d)
                 bS = np.where(better, c, bS)
-            ch = bS != S[l][idx]
+            ch = bS != old
             if not ch.any():
                 continue
-            ci = idx[ch]
+            ci = idx[np.flatnonzero(ch)] if full else idx[ch]
             S[l][ci] = bS[ch]
             D[l][ci] = bD[ch]
             for dep, o in deps[l]:
