@@ -204,3 +204,87 @@ def read_volume(path, **raw_options):
     if "shape" not in raw_options:
         raise ValueError(f"{path}: a raw volume needs shape=(z, y, x) (and dtype, byte_order, spacing)")
     return read_raw(path, **raw_options)
+
+
+# ------------------------------------------------------------------------ meshes
+
+def _read_obj(path):
+    verts, faces = [], []
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        for ln, line in enumerate(fh, 1):
+            if line.startswith("v "):
+                parts = line.split()
+                if len(parts) < 4:
+                    raise ValueError(f"{path}:{ln}: vertex needs 3 coordinates: {line.strip()!r}")
+                verts.append([float(x) for x in parts[1:4]])
+            elif line.startswith("f "):
+                idx = []
+                for tok in line.split()[1:]:
+                    i = int(tok.split("/")[0])
+                    idx.append(i - 1 if i > 0 else len(verts) + i)  # OBJ is 1-based; negative = relative
+                faces.append(idx)
+    return np.array(verts, dtype=np.float64).reshape(-1, 3), faces
+
+
+def _read_off(path):
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        tokens = [ln.split("#")[0].split() for ln in fh]
+    tokens = [t for t in tokens if t]
+    head = tokens[0]
+    if not head[0].endswith("OFF"):
+        raise ValueError(f"{path}: not an OFF file (first keyword {head[0]!r})")
+    rest = head[1:] if len(head) > 1 else []
+    counts = rest if rest else tokens[1]
+    body = tokens[1:] if rest else tokens[2:]
+    nv, nf = int(counts[0]), int(counts[1])
+    if len(body) < nv + nf:
+        raise ValueError(f"{path}: expected {nv} vertices and {nf} faces, found {len(body)} lines")
+    verts = np.array([[float(x) for x in body[i][:3]] for i in range(nv)], dtype=np.float64)
+    faces = []
+    for i in range(nv, nv + nf):
+        k = int(body[i][0])
+        faces.append([int(x) for x in body[i][1:1 + k]])
+    return verts, faces
+
+
+def _read_stl(path):
+    data = open(path, "rb").read()
+    if len(data) >= 84:
+        n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
+        if len(data) == 84 + 50 * n:  # binary
+            rec = np.frombuffer(data, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]),
+                                count=n, offset=84)
+            v = rec["v"].reshape(-1, 3).astype(np.float64)
+            return v, np.arange(v.shape[0]).reshape(-1, 3)
+    text = data.decode("ascii", errors="replace")
+    vals = [ln.split()[1:4] for ln in text.splitlines() if ln.strip().startswith("vertex")]
+    if not vals or len(vals) % 3:
+        raise ValueError(f"{path}: not a readable STL (binary size mismatch, no ASCII facets)")
+    v = np.array(vals, dtype=np.float64)
+    return v, np.arange(v.shape[0]).reshape(-1, 3)
+
+
+def read_mesh(path):
+    """Read a triangle mesh: OBJ, OFF and STL natively, PLY (and others) through trimesh.
+
+    Returns (vertices (n, 3) float64, faces (m, 3) int64); polygons are fan-triangulated.
+    """
+    from .mesh import triangulate
+    low = str(path).lower()
+    if low.endswith(".obj"):
+        v, f = _read_obj(path)
+    elif low.endswith(".off"):
+        v, f = _read_off(path)
+    elif low.endswith(".stl"):
+        v, f = _read_stl(path)
+    else:
+        try:
+            import trimesh  # optional: only for formats without a reader here
+        except ImportError:
+            raise ValueError(f"{path}: reading this format needs the 'trimesh' package "
+                             "(pip install trimesh); OBJ, OFF and STL need nothing") from None
+        m = trimesh.load(path, force="mesh", process=False)
+        v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    if len(v) == 0 or len(f) == 0:
+        raise ValueError(f"{path}: the mesh has no vertices or no faces")
+    return v, triangulate(f)

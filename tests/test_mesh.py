@@ -1,0 +1,192 @@
+"""Mesh distance fields: exact distances in the band, robust signs, bad input."""
+import numpy as np
+import pytest
+from conftest import dataset
+
+from core.distance import distance_field
+from core.io import read_mesh
+from core.mesh import (Triangles, _closest, check_mesh, mesh_distance_field, point_triangle_distance,
+                       triangulate, voxelize, winding_number)
+from core.shapes import box_mesh, icosphere
+
+
+def brute(v, f, points):
+    tri = Triangles(*check_mesh(v, f))
+    out = np.empty(len(points))
+    for i, p in enumerate(points):
+        out[i] = np.sqrt(_closest(tri, np.arange(len(tri)), np.repeat(p[None], len(tri), 0))[0].min())
+    return out
+
+
+def world_points(g):
+    return g.index_to_world(np.indices(g.shape).reshape(3, -1).T)
+
+
+def test_single_triangle_every_voronoi_region():
+    a, b, c = np.array([0.0, 0, 0]), np.array([2.0, 0, 0]), np.array([0.0, 2, 0])
+    cases = {  # point: exact distance
+        (0.5, 0.5, 3.0): 3.0,                       # face interior
+        (0.5, 0.5, -0.25): 0.25,                    # face interior, below
+        (1.0, -1.0, 0.0): 1.0,                      # edge ab
+        (-1.5, 1.0, 2.0): np.hypot(1.5, 2.0),       # edge ca
+        (2.0, 2.0, 0.0): np.sqrt(2.0),              # edge bc
+        (-1.0, -1.0, 1.0): np.sqrt(3.0),            # vertex a
+        (3.0, -1.0, 0.0): np.sqrt(2.0),             # vertex b
+        (-0.5, 3.0, 0.5): np.sqrt(0.5 ** 2 + 1 + 0.5 ** 2),  # vertex c
+        (0.0, 0.0, 0.0): 0.0,                       # on a vertex
+    }
+    pts = np.array(list(cases.keys()))
+    got = point_triangle_distance(pts, a[None], b[None], c[None])
+    np.testing.assert_allclose(got, list(cases.values()), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("tri", [
+    ((0, 0, 0), (1, 1, 1), (2, 2, 2)),   # collinear
+    ((0, 0, 0), (0, 0, 0), (1, 0, 0)),   # repeated vertex: a segment
+    ((1, 2, 3), (1, 2, 3), (1, 2, 3)),   # a point
+])
+def test_degenerate_triangles_fall_back_to_segments_and_points(rng, tri):
+    a, b, c = (np.array(t, dtype=float) for t in tri)
+    pts = rng.normal(size=(200, 3)) * 2
+    got = point_triangle_distance(pts, a[None], b[None], c[None])
+
+    def seg(p, s, e):
+        d = e - s
+        t = np.clip(((p - s) @ d) / max(d @ d, 1e-300), 0, 1) if d @ d > 0 else np.zeros(len(p))
+        return np.linalg.norm(p - (s + t[:, None] * d), axis=1)
+
+    want = np.minimum(np.minimum(seg(pts, a, b), seg(pts, b, c)), seg(pts, c, a))
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-12)
+
+
+def test_sphere_is_exact_in_the_band_and_signed_everywhere():
+    v, f = icosphere(3, 0.8)
+    h, band = 0.05, 0.2
+    g = mesh_distance_field(v, f, h, band)
+    p = world_points(g)
+    d = g.values.ravel()
+    inband = np.abs(d) < band * (1 - 1e-6)
+    sample = np.random.default_rng(0).choice(np.flatnonzero(inband), 300, replace=False)
+    np.testing.assert_allclose(np.abs(d[sample]), brute(v, f, p[sample]), rtol=1e-6, atol=1e-6 * h)
+    r = np.linalg.norm(p, axis=1)
+    far = np.abs(r - 0.8) > 0.02  # beyond the faceting of the icosphere
+    assert np.all(np.sign(d[far]) == np.sign(r[far] - 0.8))
+    assert np.all(np.abs(d[~inband]) == np.float32(band))
+    assert np.all(np.abs(d[~inband]) <= np.abs(r[~inband] - 0.8) + 0.02)  # a lower bound
+
+
+def test_box_edges_and_corners_are_exact():
+    v, f = box_mesh((1.0, 0.6, 0.8), centre=(0.1, -0.2, 0.3))
+    g = mesh_distance_field(v, f, 0.04, 0.3)
+    p = world_points(g) - np.array([0.1, -0.2, 0.3])
+    q = np.abs(p) - np.array([0.5, 0.3, 0.4])
+    sd = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+    d = g.values.ravel()
+    inband = np.abs(sd) <= 0.3 - 1e-9
+    np.testing.assert_allclose(d[inband], sd[inband], rtol=1e-6, atol=1e-7)
+    assert np.all(np.sign(d[~inband]) == np.sign(sd[~inband]))
+
+
+def test_flipped_orientation_gives_the_same_field():
+    v, f = icosphere(2, 0.7)
+    a = mesh_distance_field(v, f, 0.06, 0.25)
+    b = mesh_distance_field(v, f[:, ::-1], 0.06, 0.25)
+    np.testing.assert_array_equal(a.values, b.values)
+
+
+def test_unsigned_field_for_an_open_sheet():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    g = mesh_distance_field(v, [[0, 1, 2, 3]], 0.1, 0.3, signed=False)
+    assert g.values.min() >= 0
+    s = mesh_distance_field(v, [[0, 1, 2, 3]], 0.1, 0.3)
+    assert s.values.min() >= 0  # a sheet has no inside: winding number 0 on both sides
+    p = world_points(g)
+    inside_xy = (p[:, 0] >= 0) & (p[:, 0] <= 1) & (p[:, 1] >= 0) & (p[:, 1] <= 1)
+    d = g.values.ravel()
+    near = inside_xy & (np.abs(p[:, 2]) < 0.3)
+    np.testing.assert_allclose(d[near], np.abs(p[near, 2]), atol=1e-6)
+
+
+def test_overlapping_parts_union_and_agree_with_the_winding_number():
+    v1, f1 = icosphere(2, 0.5)
+    v2 = v1 + [0.4, 0, 0]
+    v = np.concatenate([v1, v2])
+    f = np.concatenate([f1, f1 + len(v1)])
+    g = mesh_distance_field(v, f, 0.05, 0.15)
+    p = world_points(g)
+    d = g.values.ravel()
+    w = winding_number(Triangles(v, f), p)
+    # Away from the surface w is clearly 0, 1 or 2 (voxels exactly on it have d = 0).
+    sure = (np.abs(np.abs(w) - 0.5) > 0.2) & (d != 0)
+    assert np.all((d[sure] < 0) == (np.abs(w[sure]) > 0.5))
+    assert (w > 1.5).any()  # the overlap really is counted twice
+
+
+def test_teapot_sign_agrees_with_the_winding_number():
+    v, f = read_mesh(dataset("meshes", "utah_teapot.obj"))
+    g = mesh_distance_field(v, f, 0.12, 0.36)
+    p = world_points(g)
+    d = g.values.ravel()
+    inband = np.abs(d) < 0.36 * (1 - 1e-6)
+    rng = np.random.default_rng(1)
+    s = rng.choice(np.flatnonzero(inband & (np.abs(d) > 0.06)), 400, replace=False)
+    w = winding_number(Triangles(v, f), p[s])
+    clear = np.abs(np.abs(w) - 0.5) > 0.1
+    assert clear.mean() > 0.8
+    agree = (d[s][clear] < 0) == (np.abs(w[clear]) > 0.5)
+    assert agree.mean() > 0.97
+
+
+def test_several_meshes_from_datasets_are_exact_on_samples():
+    for name, h in (("dodecahedron.off", 0.12), ("suzanne.obj", 0.06)):
+        v, f = read_mesh(dataset("meshes", name))
+        band = 3 * h
+        g = mesh_distance_field(v, f, h, band)
+        d = g.values.ravel()
+        inband = np.flatnonzero(np.abs(d) < band * (1 - 1e-6))
+        s = np.random.default_rng(2).choice(inband, min(200, inband.size), replace=False)
+        np.testing.assert_allclose(np.abs(d[s]), brute(v, f, world_points(g)[s]), rtol=1e-6, atol=1e-7)
+
+
+def test_the_papers_voxel_route_agrees_to_a_voxel():
+    v, f = read_mesh(dataset("meshes", "dodecahedron.off"))
+    h, band = 0.1, 0.4
+    g = mesh_distance_field(v, f, h, band)
+    solid = voxelize(v, f, h, band)
+    assert solid.shape == g.shape and solid.values.any()
+    d = distance_field(solid.values, spacing=solid.spacing)  # the voxel route: surface = voxel centres
+    inband = np.abs(g.values) < band * (1 - 1e-6)
+    err = np.abs(d[inband] - g.values[inband])
+    assert err.max() <= np.sqrt(3) * h + 1e-6  # the voxel route is off by up to a voxel diagonal
+    assert err.mean() > 0.01 * h  # ... and measurably so: the exact mesh field is better
+
+
+def test_triangulate_polygons():
+    t = triangulate([[0, 1, 2, 3, 4], [4, 5, 6]])
+    assert t.tolist() == [[0, 1, 2], [0, 2, 3], [0, 3, 4], [4, 5, 6]]
+    assert triangulate(np.array([[0, 1, 2, 3]])).tolist() == [[0, 1, 2], [0, 2, 3]]
+
+
+@pytest.mark.parametrize("v, f, words", [
+    (np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]], "finite"),
+    (np.array([[0, 0, np.inf], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]], "finite"),
+    (np.zeros((3, 3)), [[0, 1, 3]], r"\[0, 2\]"),
+    (np.zeros((3, 3)), [[0, -1, 2]], r"\[0, 2\]"),
+    (np.zeros((0, 3)), np.zeros((0, 3), int), "empty"),
+    (np.zeros((3, 3)), np.zeros((0, 3), int), "empty"),
+    (np.zeros((3, 2)), [[0, 1, 2]], r"\(n, 3\)"),
+])
+def test_bad_meshes_are_refused_clearly(v, f, words):
+    with pytest.raises(ValueError, match=words):
+        mesh_distance_field(v, f, 0.1, 0.3)
+
+
+def test_bad_grid_settings_are_refused_clearly():
+    v, f = box_mesh()
+    with pytest.raises(ValueError, match="voxel_size"):
+        mesh_distance_field(v, f, 0.0, 0.3)
+    with pytest.raises(ValueError, match="band"):
+        mesh_distance_field(v, f, 0.1, -1)
+    with pytest.raises(ValueError, match=r"GiB.*larger voxel_size"):
+        mesh_distance_field(v, f, 1e-4, 0.3)
