@@ -341,7 +341,7 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     ``exclude`` (k,) names a triangle to leave out per point (a point on a triangle's
     interior would otherwise see +-2 pi from it; its principal value is 0), or -1.
     Exact sum of solid angles for small meshes; for larger ones, triangle clusters far
-    from a point (distance > 3 cluster radii) contribute their dipole term
+    from a point (distance > 2 cluster radii) contribute their dipole term
     (Barill et al., "Fast winding numbers for soups and clouds", SIGGRAPH 2018).
     """
     x = np.asarray(points, dtype=np.float64)
@@ -356,10 +356,10 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
             om[ids[None, :] == ex[i:i + step, None]] = 0.0
             out[i:i + step] = om.sum(axis=1)
         return out / (4 * np.pi)
-    # Clusters: cells of a coarse grid over the centroids, about 64 triangles each.
+    # Clusters: cells of a coarse grid over the centroids, about 16 triangles each.
     cen = tri.centroid
     lo, hi = cen.min(axis=0), cen.max(axis=0)
-    nb = max(1, int(np.ceil((m / 64) ** (1 / 3))))
+    nb = max(1, int(np.ceil((m / 16) ** (1 / 3))))
     cell = np.minimum(((cen - lo) / np.maximum(hi - lo, 1e-300) * nb).astype(np.int64), nb - 1)
     cid = np.ravel_multi_index(tuple(cell.T), (nb, nb, nb))
     order = np.argsort(cid, kind="stable")
@@ -380,7 +380,7 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
         xs = x[i:i + step]
         r = centres[None, :, :] - xs[:, None, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", r, r))
-        far = dist > 3 * radii[None, :]
+        far = dist > 2 * radii[None, :]
         dip = np.einsum("ijk,jk->ij", r, moments) / np.where(far, dist ** 3, 1.0)
         acc = np.where(far, dip, 0.0).sum(axis=1)
         exs = ex[i:i + step]
@@ -394,13 +394,18 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     return out / (4 * np.pi)
 
 
-def _centroid_winding(tri, v, f):
+def _centroid_winding(tri):
     """Winding number at each triangle's centroid (from all the other triangles), and
-    whether the triangle is cut by another part of the mesh: its vertices see a winding
-    number other than its centroid's (self-intersections, overlapping objects)."""
-    wc = winding_number(tri, tri.centroid, exclude=np.arange(len(tri)))
-    wv = winding_number(tri, v)[f]  # a vertex sees 0 from its own triangles
-    cut = np.abs(wv - wc[:, None]).max(axis=1) > 0.25
+    whether the triangle is cut by another part of the mesh: points inside it near its
+    corners see a winding number other than its centroid's (self-intersections,
+    overlapping objects). Interior points, not vertices: at a vertex even a closed mesh
+    gives the corner's solid-angle fraction, not 1/2."""
+    m = len(tri)
+    own = np.arange(m)
+    wc = winding_number(tri, tri.centroid, exclude=own)
+    corners = 0.7 * tri.verts + 0.15 * (tri.verts.sum(axis=1, keepdims=True) - tri.verts)
+    wk = winding_number(tri, corners.reshape(-1, 3), exclude=np.repeat(own, 3)).reshape(m, 3)
+    cut = np.abs(wk - wc[:, None]).max(axis=1) > 0.25
     return wc, cut
 
 
@@ -504,16 +509,19 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         c = region >= 4
         N[c] = vn[t[c], region[c] - 4]
         side = np.sign(np.einsum("ij,ij->i", p - q, N))
-        wc, cut = _centroid_winding(tri, v, f)
+        wc, cut = _centroid_winding(tri)
         w = wc[t] - 0.5 * side
-        odd = cut[t]  # nearest triangle crosses another part: ask the voxel itself
-        if odd.any():
-            w[odd] = winding_number(tri, p[odd])
+        # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
+        # (two voxels); the rest of such voxels take the sign propagated from neighbours.
+        odd = cut[t]
+        ask = odd & (dist <= 2.0 * grid.spacing[0])
+        if ask.any():
+            w[ask] = winding_number(tri, p[ask])
         inside_band = np.abs(w) > 0.5
         seed_in = np.zeros(nvox, dtype=bool)
         seed_in[flat] = inside_band
         seeded = np.zeros(nvox, dtype=bool)
-        seeded[flat] = True
+        seeded[flat[~odd | ask]] = True
         inside = _propagate_sign(seed_in.reshape(shp), seeded.reshape(shp)).ravel()
         np.negative(out, out=out, where=inside)
     grid.values = out.reshape(shp)
@@ -536,3 +544,21 @@ def voxelize(vertices, faces, voxel_size, padding, bounds=None, shape=None):
 def _padded_bounds(vertices, padding):
     v = np.asarray(vertices, dtype=np.float64)
     return v.min(axis=0) - padding, v.max(axis=0) + padding
+
+
+def combine(meshes):
+    """Concatenate several (vertices, faces) meshes, already in world space, into one.
+
+    Their field is the union: distances take the nearest triangle of any part, and the
+    winding numbers add, so a voxel inside any part (or inside two overlapping parts) is
+    inside.
+    """
+    vs, fs, base = [], [], 0
+    for v, f in meshes:
+        v, f = check_mesh(v, f)
+        vs.append(v)
+        fs.append(f + base)
+        base += v.shape[0]
+    if not vs:
+        raise ValueError("combine needs at least one mesh")
+    return np.concatenate(vs), np.concatenate(fs)

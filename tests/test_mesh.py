@@ -5,7 +5,7 @@ from conftest import dataset
 
 from core.distance import distance_field
 from core.io import read_mesh
-from core.mesh import (Triangles, _closest, check_mesh, mesh_distance_field, point_triangle_distance,
+from core.mesh import (Triangles, _closest, check_mesh, combine, mesh_distance_field, point_triangle_distance,
                        triangulate, voxelize, winding_number)
 from core.shapes import box_mesh, icosphere
 
@@ -110,9 +110,7 @@ def test_unsigned_field_for_an_open_sheet():
 
 def test_overlapping_parts_union_and_agree_with_the_winding_number():
     v1, f1 = icosphere(2, 0.5)
-    v2 = v1 + [0.4, 0, 0]
-    v = np.concatenate([v1, v2])
-    f = np.concatenate([f1, f1 + len(v1)])
+    v, f = combine([(v1, f1), (v1 + [0.4, 0, 0], f1)])
     g = mesh_distance_field(v, f, 0.05, 0.15)
     p = world_points(g)
     d = g.values.ravel()

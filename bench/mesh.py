@@ -1,0 +1,112 @@
+"""Mesh distance fields: speed against error, and how time scales.
+
+    python bench/mesh.py [--quick] [--no-igl]
+
+Rows: an icosphere (analytic field known) at several grid sizes and face counts, and the
+real meshes of ../shared/datasets/meshes. For each: grid, faces, band (voxels), our time,
+max / mean error in voxels inside the band against brute force over all triangles on 2000
+sampled band voxels (and, for the icosphere, against the analytic sphere: the faceting floor),
+the share of wrong signs (against the analytic sign, or the winding number on samples at
+least half a voxel from the surface), the
+paper's route (solid voxelisation + exact transform: time and max error), and libigl's
+exact ``point_mesh_squared_distance`` over the same whole grid in the same run (a
+benchmark-only dependency; core never imports it).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.distance import distance_field  # noqa: E402
+from core.io import read_mesh  # noqa: E402
+from core.mesh import Triangles, _closest, mesh_distance_field, voxelize, winding_number  # noqa: E402
+from core.shapes import icosphere  # noqa: E402
+
+MESHES = ROOT.parent / "shared" / "datasets" / "meshes"
+
+
+def oracle(v, f, pts):
+    tri = Triangles(v, f)
+    ids = np.arange(len(tri))
+    return np.array([np.sqrt(_closest(tri, ids, np.repeat(p[None], len(tri), 0))[0].min()) for p in pts])
+
+
+def run_case(name, v, f, n, band_vox, analytic, igl, rng):
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    h = float((hi - lo).max()) / (n - 2 * band_vox - 1)  # the grid's longest side has n voxels
+    band = band_vox * h
+    t = time.perf_counter()
+    g = mesh_distance_field(v, f, h, band)
+    t_ours = time.perf_counter() - t
+    p = g.index_to_world(np.indices(g.shape).reshape(3, -1).T)
+    d = g.values.ravel().astype(np.float64)
+    inband = np.abs(d) < band * (1 - 1e-6)
+    s = rng.choice(np.flatnonzero(inband), min(2000, int(inband.sum())), replace=False)
+    err = np.abs(np.abs(d[s]) - oracle(v, f, p[s])) / h
+    if analytic is not None:
+        truth = analytic(p)
+        ana = f"{np.abs(d[inband] - truth[inband]).max() / h:.3f}"
+        clear = np.abs(truth) > 0.5 * h
+        sign_err = np.mean(np.sign(d[clear]) != np.sign(truth[clear]))
+    else:
+        ana = ""
+        far = s[np.abs(d[s]) > 0.5 * h]
+        w = winding_number(Triangles(v, f), p[far])
+        sign_err = np.mean((d[far] < 0) != (np.abs(w) > 0.5))
+    t = time.perf_counter()
+    solid = voxelize(v, f, h, band)
+    dv = distance_field(solid.values, spacing=solid.spacing).ravel()
+    t_vox = time.perf_counter() - t
+    vox_err = np.abs(dv[inband] - d[inband]).max() / h
+    t_igl = ""
+    if igl is not None:
+        t = time.perf_counter()
+        igl.point_mesh_squared_distance(p, v, f.astype(np.int64))
+        t_igl = f"{time.perf_counter() - t:.2f}"
+    shape = "x".join(str(s) for s in g.shape[::-1])
+    print(f"| {name} | {shape} | {len(f)} | {band_vox} | {t_ours:.2f} | {err.max():.2e} | {err.mean():.2e} | "
+          f"{ana} | {100 * sign_err:.3f} | {t_vox:.2f} / {vox_err:.2f} | {t_igl} |", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="skip the 256^3 and 80k-face rows")
+    ap.add_argument("--no-igl", action="store_true")
+    args = ap.parse_args()
+    igl = None
+    if not args.no_igl:
+        try:
+            import igl as _igl
+            igl = _igl
+        except ImportError:
+            print("(libigl not installed: pip install libigl to fill its column)")
+    rng = np.random.default_rng(0)
+    print("| mesh | grid | faces | band (voxels) | ours (s) | max err vs brute force (voxels) | mean err | "
+          "max err vs analytic sphere (faceting) | wrong sign % | voxel route (s / max diff, voxels) | "
+          "libigl whole grid (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    sphere = lambda p: np.linalg.norm(p, axis=1) - 0.8
+    cases = [(4, 64), (4, 128), (4, 256), (3, 128), (5, 128), (6, 128)]
+    if args.quick:
+        cases = [(4, 64), (4, 128), (3, 128), (5, 128)]
+    for sub, n in cases:
+        v, f = icosphere(sub, 0.8)
+        run_case(f"icosphere s{sub}", v, f, n, 8, sphere, igl, rng)
+    for name in ("dodecahedron.off", "chess_pawn.obj", "suzanne.obj", "spot.obj", "utah_teapot.obj"):
+        path = MESHES / name
+        if not path.exists():
+            print(f"(skipping {name}: not found)")
+            continue
+        v, f = read_mesh(path)
+        run_case(name, v, f, 128, 8, None, igl, rng)
+
+
+if __name__ == "__main__":
+    main()
