@@ -104,3 +104,18 @@ def test_grid_rejects_bad_geometry():
         Grid(np.zeros((3, 3, 3)), spacing=(1, 0, 1))
     with pytest.raises(ValueError, match="origin"):
         Grid(np.zeros((3, 3, 3)), origin=(0, 0))
+
+
+def test_png_round_trip_and_atomic_write(tmp_path, rng):
+    from core.image import read_png, write_png
+    img = rng.random((7, 9, 4))
+    img[0, 0] = [2.0, -1.0, np.nan, 0.5]  # clamped, NaN -> 0
+    write_png(tmp_path / "a.png", img)
+    back = read_png(tmp_path / "a.png")
+    assert back.shape == (7, 9, 4) and back.dtype == np.uint8
+    assert back[0, 0].tolist() == [255, 0, 0, 128]
+    np.testing.assert_array_equal(back[1:], np.round(img[1:] * 255).astype(np.uint8))
+    assert not list(tmp_path.glob(".tmp-*"))
+    with pytest.raises(ValueError, match="shape"):
+        write_png(tmp_path / "b.png", np.zeros((4, 4)))
+    assert not (tmp_path / "b.png").exists()

@@ -15,12 +15,12 @@ import numpy as np
 # Stand-in for "no site on this line": finite, so envelope arithmetic never meets inf - inf,
 # and representable in float32, so float32 intermediates can carry it.
 _BIG = 1e30
-_CHUNK_VOXELS = 3 << 19
+_CHUNK_VOXELS = 5 << 19
 _THREADS = 2
 
 
-def _envelope_lines(f, w, dst, scratch=None):
-    """Lower envelope along axis 0 of ``f`` (n, L) float64, all L lines at once, into ``dst``.
+def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
+    """Lower envelope along axis 0 of ``f`` (n + 1, L), all L lines at once, into ``dst``.
 
     dst[p, l] = min_q f[q, l] + w**2 (p - q)**2 (cast to dst's dtype; ``_BIG`` -> inf when
     dst is float32). ``f`` has one extra leading row (ignored), so that it shares row
@@ -33,10 +33,10 @@ def _envelope_lines(f, w, dst, scratch=None):
     envelope is read back from the top, p descending.
     """
     n, L = f.shape[0] - 1, f.shape[1]
-    w2 = w * w
-    w2x2 = 2.0 * w2
+    w2 = work(w * w)
+    w2x2 = work(2.0 * w * w)
     ar = np.arange(L)
-    g, z, below = _buffers(scratch, n + 1, L)
+    g, z, below = _buffers(scratch, n + 1, L, work)
     g[0] = np.inf
     np.add(f[1:], w2 * np.arange(n, dtype=np.float64)[:, None] ** 2, out=g[1:])
     z[0] = np.nan
@@ -74,7 +74,7 @@ def _envelope_lines(f, w, dst, scratch=None):
                 a_ii = rowL[t] + ii
                 at[ii] = a_ii
                 ii = ii[p <= zf[a_ii]]
-        d = ((p + 1) - top).astype(np.float64)
+        d = ((p + 1) - top).astype(work)
         d *= d
         d *= w2
         d += ff[at]
@@ -83,7 +83,7 @@ def _envelope_lines(f, w, dst, scratch=None):
         dst[p] = d.reshape(dst.shape[1:])
 
 
-def _buffers(scratch, rows, L):
+def _buffers(scratch, rows, L, work=np.float64):
     """(g, z, below) work arrays of shape (rows, L), reusing ``scratch`` (a dict) if given.
 
     Reuse matters: fresh arrays this size cost more in page faults than the pass itself.
@@ -91,9 +91,10 @@ def _buffers(scratch, rows, L):
     size = rows * L
     if scratch is None:
         scratch = {}
-    if scratch.get("size", 0) < size:
+    if scratch.get("size", 0) < size or scratch.get("work") != work:
         # int16 row links: lines are at most 32766 voxels long (checked by envelope_pass).
-        scratch.update(size=size, g=np.empty(size), z=np.empty(size), b=np.empty(size, dtype=np.int16))
+        scratch.update(size=size, work=work, g=np.empty(size, dtype=work), z=np.empty(size, dtype=work),
+                       b=np.empty(size, dtype=np.int16))
     return tuple(scratch[k][:size].reshape(rows, L) for k in ("g", "z", "b"))
 
 
@@ -110,20 +111,21 @@ def _map_chunks(fn, items):
             pass
 
 
-def envelope_pass(f, axis, w):
+def envelope_pass(f, axis, w, work=np.float64):
     """In place: f <- min_q f[..q..] + w**2 (p - q)**2 along ``axis`` of a 3-D array.
 
     float64 arrays keep ``_BIG`` for "no site"; float32 arrays hold inf there (each chunk
-    is computed in float64 and rounded once on the way back).
+    is computed in ``work`` precision and rounded once on the way back).
     """
     n = f.shape[axis]
+    if n > 32766:
+        raise ValueError(f"the exact transform supports up to 32766 voxels per axis, got {f.shape}")
     g = np.moveaxis(f, axis, 0)  # view, (n, a, b)
     a, b = g.shape[1], g.shape[2]
     rows = max(1, min(a, _CHUNK_VOXELS // max(1, n * b)))
-
     local = threading.local()
 
-    def work(r0):
+    def chunk(r0):
         if not hasattr(local, "scratch"):
             local.scratch = {}
         blk = g[:, r0:r0 + rows, :]
@@ -140,11 +142,11 @@ def envelope_pass(f, axis, w):
             dst = np.empty((n, live.size), dtype=f.dtype)
         if f.dtype != np.float64:
             np.minimum(lines, _BIG, out=lines)  # inf -> _BIG
-        _envelope_lines(lines, w, dst, local.scratch)
+        _envelope_lines(lines, w, dst, local.scratch, work)
         if dst is not blk:
             blk[:, rr, bb] = dst
 
-    _map_chunks(work, range(0, a, rows))
+    _map_chunks(chunk, range(0, a, rows))
 
 
 def _row_squared(sites, wx, dtype):
@@ -184,11 +186,25 @@ def edt_squared(sites, spacing):
 def edt(sites, spacing):
     """Exact Euclidean distance (float32) to the nearest True voxel of ``sites``; inf if none.
 
-    Between passes the squared distances are held in float32 (exact integers up to 2**24,
-    so exact for unit voxels up to 4096 voxels apart; otherwise within 1 part in 1e7), and
-    every envelope is computed in float64: about 4 bytes per voxel plus bounded chunks.
+    Between passes the squared distances are held in float32, and each envelope is
+    computed in float64: about 4 bytes per voxel plus bounded chunks. With equal spacing
+    on all axes the work is in voxel units, where every squared distance is an integer:
+    below 2**24 (any line up to 2300 voxels) float32 holds them, and every parabola
+    intersection, exactly, so the envelopes run in float32 too and the result is scaled
+    once at the end. A non-integer intersection is at least 1/(2n) from every integer,
+    far more than float32's rounding there, so no voxel changes parabola.
     """
-    wz, wy, wx = (float(s) for s in spacing)
+    sp = [float(s) for s in spacing]
+    iso = sp[0] == sp[1] == sp[2] and max(sites.shape) <= 2300
+    if iso:
+        f = _row_squared(sites, 1.0, np.float32)
+        envelope_pass(f, 1, 1.0, np.float32)
+        envelope_pass(f, 0, 1.0, np.float32)
+        np.sqrt(f, out=f)
+        if sp[0] != 1.0:
+            f *= np.float32(sp[0])
+        return f
+    wz, wy, wx = sp
     f = _row_squared(sites, wx, np.float32)
     envelope_pass(f, 1, wy)
     envelope_pass(f, 0, wz)

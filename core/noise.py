@@ -1,0 +1,130 @@
+"""Solid noise: Perlin's improved noise (SIGGRAPH 2002), turbulence (paper eq. 3), fractal sums.
+
+Vectorised over arrays of points (..., 3). Lattice arithmetic is float64 and wraps mod 256
+before anything narrower is used, so coordinates of 1e6 and beyond, negative ones and ones
+past 2**31 stay exact; ``dtype=np.float32`` then evaluates the smooth part in float32.
+
+Range: improved noise is not bounded by 1 (about 1.03 at most in 3-D); DMFs clamp.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+# Ken Perlin's reference permutation (improved noise, 2002).
+_PERLIN = np.array([
+    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225, 140, 36, 103, 30, 69, 142,
+    8, 99, 37, 240, 21, 10, 23, 190, 6, 148, 247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117,
+    35, 11, 32, 57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175, 74, 165, 71,
+    134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122, 60, 211, 133, 230, 220, 105, 92, 41,
+    55, 46, 245, 40, 244, 102, 143, 54, 65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89,
+    18, 169, 200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64, 52, 217, 226,
+    250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212, 207, 206, 59, 227, 47, 16, 58, 17, 182,
+    189, 28, 42, 223, 183, 170, 213, 119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43,
+    172, 9, 129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104, 218, 246, 97,
+    228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241, 81, 51, 145, 235, 249, 14, 239, 107,
+    49, 192, 214, 31, 181, 199, 106, 157, 184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93, 222,
+    114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180], dtype=np.int32)
+
+# The 16 gradient directions of improved noise (12 cube edges, 4 repeated), by hash & 15.
+_GRAD = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1], [1, 0, -1],
+                  [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1], [1, 1, 0], [0, -1, 1],
+                  [-1, 1, 0], [0, -1, -1]], dtype=np.float64)
+
+
+@lru_cache(maxsize=64)
+def permutation(seed=0):
+    """The doubled 512-entry permutation for ``seed`` (0 = Perlin's reference table)."""
+    if seed is None or int(seed) == 0:
+        p = _PERLIN
+    else:
+        p = np.random.default_rng(int(seed)).permutation(256).astype(np.int32)
+    out = np.concatenate([p, p])
+    out.setflags(write=False)
+    return out
+
+
+def _split(x):
+    """Lattice cell (int, mod 256) and fraction, from float64 coordinates."""
+    xi = np.floor(x)
+    return np.mod(xi, 256.0).astype(np.int32), x - xi
+
+
+def noise(points, seed=0, dtype=np.float64):
+    """Improved Perlin noise at points (..., 3); zero on the integer lattice; period 256."""
+    p = np.asarray(points, dtype=np.float64)
+    if p.shape[-1] != 3:
+        raise ValueError(f"points must have shape (..., 3), got {p.shape}")
+    perm = permutation(seed)
+    (X, x), (Y, y), (Z, z) = (_split(p[..., i]) for i in range(3))
+    x, y, z = (c.astype(dtype, copy=False) for c in (x, y, z))
+    u, v, w = (c * c * c * (c * (c * 6 - 15) + 10) for c in (x, y, z))
+    A = perm[X] + Y
+    B = perm[X + 1] + Y
+    AA, AB, BA, BB = perm[A] + Z, perm[A + 1] + Z, perm[B] + Z, perm[B + 1] + Z
+    g = _GRAD.astype(dtype)
+
+    def grad(h, dx, dy, dz):
+        gv = g[h & 15]
+        return gv[..., 0] * dx + gv[..., 1] * dy + gv[..., 2] * dz
+
+    one = dtype(1) if isinstance(dtype, type) else np.dtype(dtype).type(1)
+    x1, y1, z1 = x - one, y - one, z - one
+    lerp = lambda t, a, b: a + t * (b - a)
+    n = lerp(w,
+             lerp(v, lerp(u, grad(perm[AA], x, y, z), grad(perm[BA], x1, y, z)),
+                  lerp(u, grad(perm[AB], x, y1, z), grad(perm[BB], x1, y1, z))),
+             lerp(v, lerp(u, grad(perm[AA + 1], x, y, z1), grad(perm[BA + 1], x1, y, z1)),
+                  lerp(u, grad(perm[AB + 1], x, y1, z1), grad(perm[BB + 1], x1, y1, z1))))
+    return n
+
+
+def _octave_offset(seed, i):
+    """A fixed offset per octave, so octaves (period 256 / 2**i) do not line up."""
+    if i == 0:
+        return np.zeros(3)
+    rng = np.random.default_rng([int(seed or 0), i])
+    return rng.uniform(0, 256, 3)
+
+
+def _check_octaves(octaves):
+    o = float(octaves)
+    if not np.isfinite(o) or o < 1 or o > 24:
+        raise ValueError(f"octaves must be between 1 and 24, got {octaves}")
+    return o
+
+
+def _octave_sum(points, octaves, seed, dtype, absolute):
+    """Sum over octaves of noise(2**i p)/2**i (|.| if ``absolute``); fractional last octave."""
+    o = _check_octaves(octaves)
+    p = np.asarray(points, dtype=np.float64)
+    total = np.zeros(p.shape[:-1], dtype=dtype)
+    n_full = int(np.floor(o))
+    frac = o - n_full
+    for i in range(n_full + (1 if frac > 0 else 0)):
+        s = 2.0 ** i
+        n = noise(p * s + _octave_offset(seed, i), seed, dtype)
+        if absolute:
+            n = np.abs(n)
+        weight = 1.0 if i < n_full else frac  # a fractional octave fades in: no popping
+        total += (weight / s) * n
+    return total
+
+
+def turbulence(points, octaves=4, seed=0, dtype=np.float64):
+    """Perlin's turbulence (paper eq. 3): sum_i |noise(2^i p)| / 2^i, i < octaves.
+
+    A fractional ``octaves`` blends the last octave in, so animating it does not pop.
+    """
+    return _octave_sum(points, octaves, seed, dtype, absolute=True)
+
+
+def fractal(points, octaves=4, seed=0, dtype=np.float64):
+    """Fractal noise: sum_i noise(2^i p) / 2^i (signed), as turbulence without abs."""
+    return _octave_sum(points, octaves, seed, dtype, absolute=False)
+
+
+def bozo(points, seed=0, bands=(-0.15, 0.15)):
+    """Perlin's (1985) bozo texture: the noise value cut into colour-band indices 0..len(bands)."""
+    return np.searchsorted(np.asarray(bands, dtype=np.float64), noise(points, seed))

@@ -1,0 +1,126 @@
+"""Noise and density modulation functions: reference values and numerically delicate ends."""
+import numpy as np
+import pytest
+
+from core.dmf import bias, gain, schlick_bias, schlick_gain
+from core.noise import bozo, fractal, noise, turbulence
+
+
+def test_permutations_are_permutations():
+    from core.noise import permutation
+    for seed in (0, 1, 12345):
+        p = permutation(seed)
+        assert p.shape == (512,) and sorted(p[:256].tolist()) == list(range(256))
+        assert np.array_equal(p[:256], p[256:])
+
+
+def test_reference_value_lattice_and_period(rng):
+    assert noise(np.array([3.14, 42.0, 7.0])) == pytest.approx(0.13691995878400012, abs=1e-15)
+    lattice = rng.integers(-1000, 1000, (500, 3)).astype(float)
+    assert np.all(noise(lattice) == 0)
+    p = rng.random((2000, 3)) * 50 - 25
+    for axis in range(3):
+        shift = np.zeros(3)
+        shift[axis] = 256
+        np.testing.assert_allclose(noise(p + shift), noise(p), atol=1e-12)
+
+
+def test_continuity_across_zero_and_beyond_2_31():
+    for x0 in (-0.5, 0.0, 2.0 ** 31 + 5.5, -(2.0 ** 31) - 0.25):
+        xs = x0 + np.linspace(-1e-6, 1e-6, 101)
+        pts = np.stack([xs, np.full_like(xs, 0.3), np.full_like(xs, 0.7)], axis=1)
+        n = noise(pts)
+        assert np.all(np.isfinite(n)) and np.abs(np.diff(n)).max() < 1e-4
+
+
+def test_float32_path_is_close_at_large_offsets(rng):
+    p = rng.random((20000, 3)) * 10 + 1e6
+    assert np.abs(noise(p, dtype=np.float32) - noise(p)).max() < 1e-4
+
+
+def test_range_slightly_exceeds_one_but_is_bounded(rng):
+    n = noise(rng.random((1_000_000, 3)) * 256)
+    assert np.abs(n).max() <= 1.04
+
+
+def test_seeds_are_deterministic_and_different(rng):
+    p = rng.random((100, 3)) * 20
+    assert np.array_equal(noise(p, seed=7), noise(p, seed=7))
+    assert not np.allclose(noise(p, seed=7), noise(p, seed=8))
+
+
+def test_turbulence_and_fractal(rng):
+    p = rng.random((1000, 3)) * 8
+    t1 = turbulence(p, 1)
+    np.testing.assert_allclose(t1, np.abs(noise(p)))
+    t4 = turbulence(p, 4)
+    assert np.all(t4 >= t1 - 1e-12) and np.all(t4 <= 1.04 * (2 - 2 ** -3))
+    # A fractional octave count blends the next octave in continuously.
+    a, b, c = turbulence(p, 3), turbulence(p, 3.5), turbulence(p, 4)
+    np.testing.assert_allclose(b, (a + c) / 2, atol=1e-12)
+    assert np.abs(fractal(p, 4)).max() < 2.1
+    with pytest.raises(ValueError, match="octaves"):
+        turbulence(p, 0)
+
+
+def test_bozo_bands(rng):
+    p = rng.random((1000, 3)) * 8
+    b = bozo(p, bands=(-0.2, 0.0, 0.2))
+    assert set(np.unique(b)) <= {0, 1, 2, 3} and len(np.unique(b)) == 4
+
+
+def test_bias_ends_and_midpoint():
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    for b in (1e-300, 0.1, 0.5, 0.9, 1.0):
+        out = bias(b, t)
+        assert np.all(np.isfinite(out))
+        assert out[0] == 0 and out[-1] == 1  # b = 1 included: no 0 ** 0 = 1
+        assert out[2] == pytest.approx(b, rel=1e-12, abs=1e-300)
+    np.testing.assert_allclose(bias(0.5, t), t)
+    assert np.all(bias(0.0, t) == [0, 0, 0, 0, 1])
+    assert np.all(np.isfinite(bias(0.3, [-1.0, 2.0, np.inf])))
+
+
+def test_gain_is_monotone_symmetric_and_continuous():
+    t = np.array([0.1, 0.25, 0.5, 0.75, 0.9])
+    for g in (0.0, 0.2, 0.5, 0.8, 1.0):
+        out = gain(g, t)
+        assert np.all(np.isfinite(out)) and np.all(np.diff(out) >= 0)
+        assert out[1] == pytest.approx((1 - g) / 2) and out[3] == pytest.approx((1 + g) / 2)
+        assert out[2] == pytest.approx(0.5)
+        np.testing.assert_allclose(gain(g, 1 - t), 1 - out, atol=1e-12)
+        left, right = gain(g, 0.5 - 1e-9), gain(g, 0.5 + 1e-9)
+        assert abs(right - left) < 1e-6 or g in (0.0, 1.0)
+    # t = 0.1 tells apart gain from a version with bias's arguments swapped.
+    assert gain(0.8, 0.1) == pytest.approx(bias(0.2, 0.2) / 2)
+
+
+def test_schlick_forms_and_their_convention():
+    for a in (0.0, 1e-12, 0.3, 0.5, 1.0):
+        for f in (schlick_bias, schlick_gain):
+            out = f(a, np.array([0.0, 0.25, 0.5, 1.0]))
+            assert np.all(np.isfinite(out)) and out[0] == 0 and out[-1] == pytest.approx(1)
+    assert schlick_bias(0.3, 0.5) == pytest.approx(0.3)
+    assert schlick_gain(0.3, 0.25) == pytest.approx(0.15)  # a/2: the reverse of Perlin's (1-g)/2
+    assert gain(0.7, 0.25) == pytest.approx(0.15)
+
+
+@pytest.mark.parametrize("f", [bias, gain, schlick_bias, schlick_gain])
+def test_out_of_range_parameters_are_refused(f):
+    with pytest.raises(ValueError, match="must lie in"):
+        f(1.5, 0.3)
+    with pytest.raises(ValueError, match="must lie in"):
+        f(float("nan"), 0.3)
+
+
+def test_soft_object_and_sphere():
+    from core.soft import soft_object, soft_sphere
+    d = np.array([-1.0, 0.0, 0.25, 0.5, 0.75, 1.0, 2.0, np.nan])
+    np.testing.assert_allclose(soft_object(d, 0.0, 1.0), [1, 1, 0.75, 0.5, 0.25, 0, 0, 0])
+    np.testing.assert_allclose(soft_object(d, -1.0, 1.0)[:3], [1, 0.5, 0.375])
+    p = np.array([[0, 0, 0], [0.6, 0, 0], [0, 0.8, 0], [1, 0, 0], [0, 0, 2]], dtype=float)
+    np.testing.assert_allclose(soft_sphere(p, 0.6, 1.0), [1, 1, (1 - 0.64) / (1 - 0.36), 0, 0])
+    with pytest.raises(ValueError, match="r_inner must be smaller"):
+        soft_object(d, 1.0, 1.0)
+    with pytest.raises(ValueError, match="r_inner must be smaller"):
+        soft_sphere(p, 2.0, 1.0)
