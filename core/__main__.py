@@ -22,7 +22,58 @@ def _parser():
     f.add_argument("--isotropic", action="store_true", help="ignore the file's spacing; use unit voxels")
     f.add_argument("--unsigned", action="store_true", help="no negative distances inside")
     f.add_argument("--out", help="write the field as NRRD (written to a temporary name, then renamed)")
+    r = sub.add_parser("render", help="ray-march a hypertextured object to a PNG")
+    r.add_argument("scene", nargs="?", help="scene description (JSON); default: the built-in scene")
+    src = r.add_mutually_exclusive_group()
+    src.add_argument("--mesh", help="mesh file (OBJ, OFF, STL; PLY needs trimesh)")
+    src.add_argument("--volume", help="volume file (.nrrd/.nhdr), with --threshold")
+    r.add_argument("--threshold", type=float, help="object = voxels >= threshold (with --volume)")
+    r.add_argument("--preset", help="texture preset: " + ", ".join(_preset_names()))
+    r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
+    r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
+    r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
+    r.add_argument("--out", required=True, help="output PNG (written to a temporary name, then renamed)")
     return p
+
+
+def _preset_names():
+    from .presets import names
+    return names()
+
+
+def _render(args):
+    import json
+    from .image import write_png
+    from .scene import render
+    scene = {}
+    if args.scene:
+        try:
+            with open(args.scene, "r", encoding="utf-8") as fh:
+                scene = json.load(fh)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{args.scene}: not valid JSON ({e})") from None
+    if args.mesh:
+        scene["source"] = {"type": "mesh", "path": args.mesh}
+    if args.volume:
+        if args.threshold is None:
+            raise ValueError("--threshold is required with --volume")
+        scene["source"] = {"type": "volume", "path": args.volume, "threshold": args.threshold}
+    if args.preset:
+        scene["texture"] = {"preset": args.preset}
+    if args.size:
+        scene.setdefault("image", {}).update(width=args.size[0], height=args.size[1])
+    if args.step is not None:
+        scene.setdefault("march", {})["step"] = args.step
+    if args.no_skip:
+        scene.setdefault("march", {})["skip"] = False
+    if not args.out.lower().endswith(".png"):
+        raise ValueError(f"--out must name a .png file, got {args.out}")
+    t = time.perf_counter()
+    img, info = render(scene)
+    write_png(args.out, img)
+    print(f"wrote {args.out}  {img.shape[1]}x{img.shape[0]}  in {time.perf_counter() - t:.2f} s "
+          f"(field {info['field_seconds']:.2f} s, march {info['march_seconds']:.2f} s, "
+          f"{info['samples']} samples, {info['skipped']} skipped)")
 
 
 def _field(args):
@@ -68,6 +119,8 @@ def main(argv=None):
     try:
         if args.command == "field":
             _field(args)
+        elif args.command == "render":
+            _render(args)
     except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

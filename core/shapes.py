@@ -67,3 +67,31 @@ def box_mesh(size=(1.0, 1.0, 1.0), centre=(0.0, 0.0, 0.0)):
     f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
                   [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]], dtype=np.int64)
     return v, f
+
+
+def dodecahedron(radius=1.0):
+    """Regular dodecahedron (circumradius ``radius``): 12 pentagons fan-split into 36
+    outward CCW triangles."""
+    phi = (1 + 5 ** 0.5) / 2
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    for a in (-1, 1):
+        for b in (-1, 1):
+            v += [(0, a / phi, b * phi), (a / phi, b * phi, 0), (a * phi, 0, b / phi)]
+    v = np.array(v, dtype=np.float64)
+    v *= radius / np.linalg.norm(v[0])
+    # Face directions: the icosahedron dual to this vertex set.
+    normals = [(0, a * phi, b) for a in (-1, 1) for b in (-1, 1)]
+    normals += [(a, 0, b * phi) for a in (-1, 1) for b in (-1, 1)]
+    normals += [(a * phi, b, 0) for a in (-1, 1) for b in (-1, 1)]
+    normals = np.array(normals, dtype=np.float64)
+    faces = []
+    for n in normals:
+        d = v @ n
+        ring = np.flatnonzero(d > d.max() - 1e-9 * radius)
+        c = v[ring].mean(axis=0)
+        e1 = v[ring[0]] - c
+        e2 = np.cross(n, e1)
+        ang = np.arctan2((v[ring] - c) @ e2, (v[ring] - c) @ e1)
+        ring = ring[np.argsort(ang)]
+        faces += [(ring[0], ring[i], ring[i + 1]) for i in range(1, 4)]
+    return v, np.array(faces, dtype=np.int64)

@@ -30,3 +30,16 @@ def test_errors_are_one_line_without_traceback(tmp_path):
         r = run(*args)
         assert r.returncode == 2
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_default_render_writes_a_png(tmp_path):
+    from core.image import read_png
+    out = tmp_path / "r.png"
+    r = run("render", "--size", "48", "40", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    img = read_png(out)
+    assert img.shape == (40, 48, 4)
+    assert img[..., :3].max() > 100  # something bright: the fire
+    r = run("render", "--preset", "nope", "--out", str(tmp_path / "x.png"))
+    assert r.returncode == 2 and "unknown preset" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x.png").exists()

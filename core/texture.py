@@ -1,0 +1,175 @@
+"""Hypertexture as data: a DMF chain (paper eq. 2) plus a colour model, made into a sampler.
+
+A texture is a plain dict::
+
+    {"chain": [step, ...], "colour": {...}, "opacity": 8.0}
+
+Steps run in order. Position steps change the point at which the object is looked up
+(the paper's "noise added to p"); density steps reshape D afterwards (eqs. 4-5)::
+
+    {"op": "warp", "kind": "noise"|"turbulence"|"fractal", "amplitude": a, "frequency": f,
+     "octaves": n, "axes": "xyz" (each component its own noise) or "x"/"y"/"z", "sign": 1}
+    {"op": "bias", "b": b}  {"op": "gain", "g": g}  {"op": "schlick_bias", "a": a}
+    {"op": "schlick_gain", "a": a}  {"op": "scale", "k": k}
+    {"op": "sine", "axis": "z", "frequency": f, "depth": m}   (bands: D *= 1 - m (1 - sin)/2)
+
+Colour models: {"model": "ramp", "stops": [[D, r, g, b], ...], "emission": e} (emissive,
+by density: fire); {"model": "solid", "rgb": [r, g, b]} and {"model": "bozo", "rgbs":
+[[r, g, b], ...], "bands": [...], "frequency": f} (Lambert-lit; normals from the distance
+field at the displaced point). ``opacity`` is the optical depth across the soft region at
+D = 1, so the look does not change with the object's size.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import dmf as _dmf
+from .noise import bozo, fractal, noise, turbulence
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+_NOISE_MAX = 1.04  # improved noise peaks a little above 1 (measured 1.027)
+
+WARP_KINDS = ("noise", "turbulence", "fractal")
+DENSITY_OPS = {"bias": ("b", _dmf.bias), "gain": ("g", _dmf.gain),
+               "schlick_bias": ("a", _dmf.schlick_bias), "schlick_gain": ("a", _dmf.schlick_gain)}
+
+
+def _num(step, key, default=None, lo=-np.inf, hi=np.inf, where="texture"):
+    v = step.get(key, default)
+    if v is None:
+        raise ValueError(f"{where}: step {step.get('op')!r} needs '{key}'")
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: '{key}' of step {step.get('op')!r} must be a number, got {v!r}") from None
+    if not (lo <= v <= hi):
+        raise ValueError(f"{where}: '{key}' of step {step.get('op')!r} must lie in [{lo}, {hi}], got {v}")
+    return v
+
+
+def validate_texture(tex):
+    """Check a texture dict; raises ValueError naming the step and parameter."""
+    if not isinstance(tex, dict):
+        raise ValueError(f"texture must be a dict, got {type(tex).__name__}")
+    chain = tex.get("chain", [])
+    if not isinstance(chain, list):
+        raise ValueError("texture chain must be a list of steps")
+    for i, st in enumerate(chain):
+        where = f"texture chain step {i}"
+        if not isinstance(st, dict) or "op" not in st:
+            raise ValueError(f"{where}: each step must be a dict with an 'op'")
+        op = st["op"]
+        if op == "warp":
+            if st.get("kind", "noise") not in WARP_KINDS:
+                raise ValueError(f"{where}: warp kind must be one of {WARP_KINDS}, got {st.get('kind')!r}")
+            _num(st, "amplitude", 0.1, 0, 1e6, where)
+            _num(st, "frequency", 1.0, 0, 1e6, where)
+            _num(st, "octaves", 4, 1, 24, where)
+            if st.get("axes", "xyz") not in ("xyz", "x", "y", "z"):
+                raise ValueError(f"{where}: axes must be 'xyz', 'x', 'y' or 'z', got {st.get('axes')!r}")
+        elif op in DENSITY_OPS:
+            _num(st, DENSITY_OPS[op][0], None, 0, 1, where)
+        elif op == "scale":
+            _num(st, "k", None, 0, 1e6, where)
+        elif op == "sine":
+            _num(st, "frequency", 1.0, 0, 1e6, where)
+            _num(st, "depth", 0.5, 0, 1, where)
+            if st.get("axis", "z") not in _AXES:
+                raise ValueError(f"{where}: axis must be 'x', 'y' or 'z'")
+        else:
+            raise ValueError(f"{where}: unknown op {op!r}; known: warp, scale, sine, {', '.join(DENSITY_OPS)}")
+    col = tex.get("colour", {"model": "solid", "rgb": [0.8, 0.8, 0.8]})
+    if col.get("model") not in ("ramp", "solid", "bozo"):
+        raise ValueError(f"texture colour model must be 'ramp', 'solid' or 'bozo', got {col.get('model')!r}")
+    _num(tex, "opacity", 8.0, 0, 1e9, "texture")
+    _num(tex, "r_outer", 0.12, 1e-6, 10, "texture")
+    return tex
+
+
+def displacement_bound(tex):
+    """Largest distance any warp step can move a point (sum over steps)."""
+    total = 0.0
+    for st in tex.get("chain", []):
+        if st["op"] != "warp":
+            continue
+        a = float(st.get("amplitude", 0.1))
+        kind = st.get("kind", "noise")
+        o = float(st.get("octaves", 4))
+        peak = _NOISE_MAX * (1.0 if kind == "noise" else (2.0 - 2.0 ** (1.0 - np.ceil(o))))
+        comps = 3 if st.get("axes", "xyz") == "xyz" else 1
+        total += a * peak * np.sqrt(comps)
+    return total
+
+
+def _warp(p, st, seed, index):
+    kind = st.get("kind", "noise")
+    f = float(st.get("frequency", 1.0))
+    a = float(st.get("amplitude", 0.1)) * float(st.get("sign", 1.0))
+    o = float(st.get("octaves", 4))
+    axes = st.get("axes", "xyz")
+    out = p.copy()
+    for c in (range(3) if axes == "xyz" else [_AXES[axes]]):
+        q = p * f + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * index)  # decorrelate components
+        if kind == "noise":
+            n = noise(q, seed, np.float32)
+        elif kind == "turbulence":
+            n = turbulence(q, o, seed, np.float32)
+        else:
+            n = fractal(q, o, seed, np.float32)
+        out[:, c] += a * n
+    return out
+
+
+def _ramp(stops, D):
+    s = np.asarray(stops, dtype=np.float64)
+    return np.stack([np.interp(D, s[:, 0], s[:, 1 + i]) for i in range(3)], axis=1)
+
+
+def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
+    """The sample function for ``march``: p -> (density, shaded rgb).
+
+    ``distance(points)`` gives the object's signed distance (NaN outside its grid);
+    ``gradient(points)`` its gradient (for normals).
+    """
+    from .soft import soft_object
+    chain = tex.get("chain", [])
+    col = tex.get("colour", {"model": "solid", "rgb": [0.8, 0.8, 0.8]})
+    light = light or {}
+    ldir = np.asarray(light.get("direction", (-0.4, -0.6, 0.7)), dtype=np.float64)
+    ldir = ldir / np.linalg.norm(ldir)
+    ambient = float(light.get("ambient", 0.25))
+    lrgb = np.asarray(light.get("rgb", (1.0, 1.0, 1.0)), dtype=np.float64)
+
+    def sample(p):
+        q = p
+        for i, st in enumerate(chain):
+            if st["op"] == "warp":
+                q = _warp(q, st, seed, i)
+        D = soft_object(distance(q), r_inner, r_outer)
+        for st in chain:
+            op = st["op"]
+            if op in DENSITY_OPS:
+                key, fn = DENSITY_OPS[op]
+                D = fn(float(st[key]), D)
+            elif op == "scale":
+                D = np.clip(D * float(st["k"]), 0.0, 1.0)
+            elif op == "sine":
+                s = np.sin(2 * np.pi * float(st.get("frequency", 1.0)) * p[:, _AXES[st.get("axis", "z")]])
+                D = D * (1.0 - float(st.get("depth", 0.5)) * (1.0 - s) / 2.0)
+        model = col.get("model")
+        if model == "ramp":
+            rgb = _ramp(col["stops"], D) * float(col.get("emission", 1.0))
+        else:
+            if model == "bozo":
+                idx = bozo(p * float(col.get("frequency", 1.0)), seed, col.get("bands", (-0.15, 0.15)))
+                base = np.asarray(col["rgbs"], dtype=np.float64)[np.minimum(idx, len(col["rgbs"]) - 1)]
+            else:
+                base = np.broadcast_to(np.asarray(col.get("rgb", (0.8, 0.8, 0.8)), dtype=np.float64), p.shape)
+            g = gradient(q)
+            nrm = np.linalg.norm(g, axis=1, keepdims=True)
+            nrm = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
+            lam = np.clip(nrm @ ldir, 0.0, 1.0)
+            rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
+        return D, rgb
+
+    return sample

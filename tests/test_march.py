@@ -1,0 +1,121 @@
+"""Ray marching: the numerically delicate cases (rays, opacity correction, skipping)."""
+import numpy as np
+import pytest
+
+from core.march import camera_rays, march, ray_box
+from core.scene import render, validate
+from core.soft import soft_sphere
+
+
+def test_ray_box_axis_parallel_face_and_miss():
+    lo, hi = np.zeros(3), np.ones(3)
+    o = np.array([[0.5, 0.5, -1], [0.0, 0.5, -1], [2.0, 0.5, -1], [0.5, 0.5, 0.5], [1.0, 1.0, -1]])
+    d = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 1], [1, 0, 0], [0, 0, 1]], dtype=float)
+    tn, tf = ray_box(o, d, lo, hi)
+    assert not np.isnan(tn).any() and not np.isnan(tf).any()
+    assert tn[0] == 1 and tf[0] == 2            # straight through
+    assert tn[1] == 1 and tf[1] == 2            # along a face
+    assert tn[2] >= tf[2]                       # parallel, outside: a miss
+    assert tn[3] == 0 and tf[3] == 0.5          # starting inside
+    assert tn[4] == 1 and tf[4] == 2            # along an edge
+
+
+def slab_sampler(p):
+    return np.ones(len(p)), np.ones((len(p), 3))
+
+
+@pytest.mark.parametrize("step", [1 / 7, 0.5, 1.0, 1.65])
+def test_homogeneous_slab_opacity_is_step_independent(step):
+    o = np.array([[0.5, 0.5, -1.0]])
+    d = np.array([[0.0, 0.0, 1.0]])
+    # Density 0.5 everywhere in a unit-thick slab: A = 1 - exp(-sigma * 0.5 * length).
+    sample = lambda p: (np.full(len(p), 0.5), np.ones((len(p), 3)))
+    L = 3.3
+    rgba, _ = march(o, d, np.array([1.0]), np.array([1.0 + L]), sample, step, sigma=0.4, epsilon=1e-12)
+    n = np.ceil(L / step)  # samples taken: each covers one step
+    assert rgba[0, 3] == pytest.approx(1 - np.exp(-0.4 * 0.5 * step * n), rel=1e-12)
+    ref = 1 - np.exp(-0.4 * 0.5 * L)
+    assert abs(rgba[0, 3] - ref) <= 0.4 * 0.5 * step  # within one step of the exact integral
+
+
+def test_termination_and_inner_surface():
+    o, d = np.array([[0.0, 0, -2]]), np.array([[0.0, 0, 1]])
+    rgba, st = march(o, d, np.array([0.0]), np.array([4.0]), slab_sampler, 0.01, sigma=1.0)
+    assert rgba[0, 3] == 1 and st["samples"] == 1  # D = 1: the inner surface, at once
+    dense = lambda p: (np.full(len(p), 0.99), np.ones((len(p), 3)))
+    rgba, st = march(o, d, np.array([0.0]), np.array([4.0]), dense, 0.01, sigma=50.0, epsilon=1e-3)
+    assert 1 - 1e-3 <= rgba[0, 3] < 1 and st["samples"] < 400
+    assert st["steps"] <= np.ceil(4.0 / 0.01) + 1
+
+
+def test_soft_sphere_line_integral():
+    # Eq. 1 sphere, emissive colour 1: opacity along a chord = 1 - exp(-sigma * int D dt).
+    ri, ro, sigma = 0.3, 1.0, 2.0
+    sample = lambda p: (soft_sphere(p, ri, ro), np.ones((len(p), 3)))
+    ys = np.array([0.0, 0.2, 0.5, 0.8])
+    o = np.stack([np.full(4, -2.0), ys, np.zeros(4)], axis=1)
+    d = np.tile([1.0, 0, 0], (4, 1))
+    tn, tf = ray_box(o, d, -np.ones(3) * 1.1, np.ones(3) * 1.1)
+    rgba, _ = march(o, d, tn, tf, sample, 1e-3, sigma=sigma, epsilon=1e-12)
+    for i, y in enumerate(ys):
+        t = np.linspace(-1, 1, 200001)
+        D = np.clip((ro ** 2 - t * t - y * y) / (ro ** 2 - ri ** 2), 0, 1)
+        if (D >= 1).any():
+            assert rgba[i, 3] == 1  # reaches the inner surface
+            continue
+        integral = np.trapz(D, t)
+        assert rgba[i, 3] == pytest.approx(1 - np.exp(-sigma * integral), abs=2e-3)
+
+
+SMALL = {"image": {"width": 40, "height": 40}, "field": {"resolution": 32}}
+
+
+def test_same_seed_same_image_and_no_nan():
+    a, _ = render(SMALL)
+    b, _ = render(SMALL)
+    assert np.array_equal(a, b) and np.all(np.isfinite(a))
+    c, _ = render({**SMALL, "seed": 3})
+    assert not np.array_equal(a, c)
+
+
+def test_skipping_gives_the_same_image_with_fewer_samples():
+    scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 32},
+             "texture": {"preset": "noise"}, "r_outer": 0.1}
+    a, ia = render({**scene, "march": {"skip": False}})
+    b, ib = render({**scene, "march": {"skip": True}})
+    assert np.abs(a - b).max() <= 1e-6
+    assert ib["samples"] < ia["samples"]
+
+
+def test_understated_displacement_bound_changes_the_image(monkeypatch):
+    import core.scene as sc
+    scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 32},
+             "texture": {"preset": "noise", "amplitude": 0.2}, "r_outer": 0.05}
+    a, _ = render({**scene, "march": {"skip": True}})
+    monkeypatch.setattr(sc, "displacement_bound", lambda tex: 0.0)  # a false bound
+    b, _ = render({**scene, "march": {"skip": True}})
+    assert np.abs(a - b).max() > 1e-3
+
+
+def test_camera_rays_are_unit_and_centred():
+    o, d = camera_rays({"position": [0, -5, 0], "target": [0, 0, 0], "up": [0, 0, 1], "fov": 30}, 5, 3)
+    assert np.allclose(np.linalg.norm(d, axis=1), 1)
+    assert np.allclose(d[7], [0, 1, 0])  # the middle pixel looks at the target
+    with pytest.raises(ValueError, match="up"):
+        camera_rays({"position": [0, 0, -5], "target": [0, 0, 0], "up": [0, 0, 1]}, 4, 4)
+
+
+@pytest.mark.parametrize("scene, words", [
+    ({"source": {"type": "blob"}}, "source.type"),
+    ({"source": {"type": "volume", "path": "x.nhdr"}}, "threshold"),
+    ({"image": {"width": 0}}, "image.width"),
+    ({"texture": {"preset": "nope"}}, "unknown preset"),
+    ({"texture": {"chain": [{"op": "bias", "b": 2}]}}, "must lie in"),
+    ({"texture": {"chain": [{"op": "twirl"}]}}, "unknown op"),
+    ({"march": {"step": -1}}, "march.step"),
+    ({"colour": 1}, "unknown scene key"),
+    ({"r_inner": 0.5, "r_outer": 0.1}, "r_inner must be smaller"),
+])
+def test_bad_scenes_are_refused_clearly(scene, words):
+    with pytest.raises(ValueError, match=words):
+        render(scene) if "r_inner" in scene else validate(scene)
