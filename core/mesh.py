@@ -403,6 +403,10 @@ def _centroid_winding(tri):
     m = len(tri)
     own = np.arange(m)
     wc = winding_number(tri, tri.centroid, exclude=own)
+    if np.all(np.abs(np.abs(wc) - 0.5) < 0.1):
+        # Every centroid sits on a clean, closed surface (w = +-1/2): no part overlaps
+        # another by more than a triangle, so skip the per-corner test.
+        return wc, np.zeros(m, dtype=bool)
     corners = 0.7 * tri.verts + 0.15 * (tri.verts.sum(axis=1, keepdims=True) - tri.verts)
     wk = winding_number(tri, corners.reshape(-1, 3), exclude=np.repeat(own, 3)).reshape(m, 3)
     cut = np.abs(wk - wc[:, None]).max(axis=1) > 0.25

@@ -122,7 +122,8 @@ def envelope_pass(f, axis, w, work=np.float64):
         raise ValueError(f"the exact transform supports up to 32766 voxels per axis, got {f.shape}")
     g = np.moveaxis(f, axis, 0)  # view, (n, a, b)
     a, b = g.shape[1], g.shape[2]
-    rows = max(1, min(a, _CHUNK_VOXELS // max(1, n * b)))
+    budget = _CHUNK_VOXELS if work == np.float32 else _CHUNK_VOXELS // 2  # same bytes either way
+    rows = max(1, min(a, budget // max(1, n * b)))
     local = threading.local()
 
     def chunk(r0):
