@@ -42,6 +42,15 @@ def test_exact_squared_is_bitwise_scipy_for_integer_geometry(rng):
     assert np.array_equal(ours, np.round(theirs))
 
 
+@pytest.mark.parametrize("h", [1.0, 0.5])
+def test_float32_isotropic_path_is_bitwise_exact(rng, h):
+    from core.distance.exact import edt
+    mask = rng.random((40, 50, 60)) < 0.01
+    ours = edt(mask, (h, h, h))
+    sq = np.round(ndi.distance_transform_edt(~mask) ** 2).astype(np.float32)  # exact integers
+    assert np.array_equal(ours, np.sqrt(sq) * np.float32(h))
+
+
 def test_exact_on_the_cthead_matches_scipy():
     g = read_nrrd(dataset("volumes", "unc_cthead_8bit.nhdr"))
     mask = segment(g.values, 150.5)

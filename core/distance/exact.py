@@ -189,11 +189,13 @@ def edt(sites, spacing):
 
     Between passes the squared distances are held in float32, and each envelope is
     computed in float64: about 4 bytes per voxel plus bounded chunks. With equal spacing
-    on all axes the work is in voxel units, where every squared distance is an integer:
-    below 2**24 (any line up to 2300 voxels) float32 holds them, and every parabola
-    intersection, exactly, so the envelopes run in float32 too and the result is scaled
-    once at the end. A non-integer intersection is at least 1/(2n) from every integer,
-    far more than float32's rounding there, so no voxel changes parabola.
+    on all axes the work is in voxel units, where every squared distance is an integer
+    below 2**24 (axes up to 2300 voxels), which float32 holds exactly; the envelopes then run
+    in float32 too and the result is scaled once at the end. A parabola intersection is a
+    ratio of such integers, correctly rounded: an integer one is exact, and a non-integer
+    one lies at least 1/(2n) from every integer, far beyond float32's rounding there, so no
+    voxel is assigned a different parabola than in exact arithmetic (the tests compare with
+    SciPy bit for bit on squared distances).
     """
     sp = [float(s) for s in spacing]
     iso = sp[0] == sp[1] == sp[2] and max(sites.shape) <= 2300
