@@ -63,7 +63,7 @@ def test_soft_sphere_line_integral():
         if (D >= 1).any():
             assert rgba[i, 3] == 1  # reaches the inner surface
             continue
-        integral = np.trapz(D, t)
+        integral = float(((D[1:] + D[:-1]) / 2 * np.diff(t)).sum())  # trapezoid rule
         assert rgba[i, 3] == pytest.approx(1 - np.exp(-sigma * integral), abs=2e-3)
 
 
