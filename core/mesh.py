@@ -26,9 +26,12 @@ distance to the triangles themselves, only where the hypertexture can reach:
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from .grid import Grid
+from .parallel import map_chunks
 
 _FAR = np.float32(np.inf)
 
@@ -243,6 +246,7 @@ def _visit_small(tri, ids, grid, band, scatter, chunk_pairs=100_000):
     h = grid.spacing[0]
     shape = np.array(grid.shape)
     strides = np.array([shape[1] * shape[2], shape[2], 1])
+    lock = threading.Lock()
     radius_bins = np.ceil(tri.radius[ids] / h * 2) / 2  # half-voxel buckets
     for rb in np.unique(radius_bins):
         sel = ids[radius_bins == rb]
@@ -251,7 +255,8 @@ def _visit_small(tri, ids, grid, band, scatter, chunk_pairs=100_000):
         off_flat = off @ strides
         off_xyz = (off[:, ::-1] * h)[None]  # (1, K, 3) world offsets
         step = max(1, chunk_pairs // off.shape[0])
-        for i0 in range(0, sel.size, step):
+
+        def one(i0):  # runs to completion inside this loop iteration
             t = sel[i0:i0 + step]
             centre = np.rint(grid.world_to_index(tri.centroid[t])).astype(np.int64)  # (T, 3) zyx
             d2 = _ball_d2(tri, t, grid.index_to_world(centre), off_xyz[0])
@@ -261,7 +266,10 @@ def _visit_small(tri, ids, grid, band, scatter, chunk_pairs=100_000):
                 vox = centre[edge][:, None, :] + off[None]
                 ok[edge] &= np.all((vox >= 0) & (vox < shape), axis=2)
             flat = (centre @ strides)[:, None] + off_flat[None, :]
-            scatter.add(flat[ok], d2[ok], np.broadcast_to(t[:, None], ok.shape)[ok])
+            with lock:  # np.minimum.at is not safe against concurrent writers
+                scatter.add(flat[ok], d2[ok], np.broadcast_to(t[:, None], ok.shape)[ok])
+
+        map_chunks(one, range(0, sel.size, step))
 
 
 def _visit_large(tri, ids, grid, band, scatter):
@@ -326,12 +334,21 @@ def _pseudonormals(v, f, tri):
 
 
 def solid_angle(tri, idx, x):
-    """Signed solid angle of triangles ``idx`` seen from points x (broadcast), van Oosterom-Strackee."""
-    a, b, c = tri.a[idx] - x, tri.b[idx] - x, tri.c[idx] - x
-    la, lb, lc = (np.sqrt(np.einsum("...j,...j->...", q, q)) for q in (a, b, c))
-    num = np.einsum("...j,...j->...", a, np.cross(b, c))
-    den = (la * lb * lc + np.einsum("...j,...j->...", a, b) * lc
-           + np.einsum("...j,...j->...", b, c) * la + np.einsum("...j,...j->...", c, a) * lb)
+    """Signed solid angle of triangles ``idx`` seen from points x (broadcast), van Oosterom-Strackee.
+
+    Written out per component: about three times faster than cross/einsum on (k, m, 3).
+    """
+    A, B, C = tri.a[idx], tri.b[idx], tri.c[idx]
+    ax, ay, az = A[..., 0] - x[..., 0], A[..., 1] - x[..., 1], A[..., 2] - x[..., 2]
+    bx, by, bz = B[..., 0] - x[..., 0], B[..., 1] - x[..., 1], B[..., 2] - x[..., 2]
+    cx, cy, cz = C[..., 0] - x[..., 0], C[..., 1] - x[..., 1], C[..., 2] - x[..., 2]
+    la = np.sqrt(ax * ax + ay * ay + az * az)
+    lb = np.sqrt(bx * bx + by * by + bz * bz)
+    lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+    num = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc
+    den += (bx * cx + by * cy + bz * cz) * la
+    den += (cx * ax + cy * ay + cz * az) * lb
     return 2.0 * np.arctan2(num, den)
 
 
@@ -349,12 +366,15 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     out = np.zeros(x.shape[0])
     ex = np.full(x.shape[0], -1) if exclude is None else np.asarray(exclude)
     if m <= exact_below:
-        step = max(1, 4_000_000 // m)
+        step = max(1, 2_000_000 // m)
         ids = np.arange(m)
-        for i in range(0, x.shape[0], step):
+
+        def exact(i):
             om = solid_angle(tri, ids[None, :], x[i:i + step, None, :])
             om[ids[None, :] == ex[i:i + step, None]] = 0.0
             out[i:i + step] = om.sum(axis=1)
+
+        map_chunks(exact, range(0, x.shape[0], step))
         return out / (4 * np.pi)
     # Clusters: cells of a coarse grid over the centroids, about 16 triangles each.
     cen = tri.centroid
@@ -375,8 +395,9 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
         moments.append(area_n[g].sum(axis=0))
         radii.append(np.max(np.linalg.norm(cen[g] - c, axis=1) + tri.radius[g]))
     centres, moments, radii = np.array(centres), np.array(moments), np.array(radii)
-    step = max(1, 2_000_000 // len(groups))
-    for i in range(0, x.shape[0], step):
+    step = max(1, 1_000_000 // len(groups))
+
+    def clustered(i):
         xs = x[i:i + step]
         r = centres[None, :, :] - xs[:, None, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", r, r))
@@ -391,6 +412,8 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
                 om[g[None, :] == exs[near, None]] = 0.0
                 acc[near] += om.sum(axis=1)
         out[i:i + step] = acc
+
+    map_chunks(clustered, range(0, x.shape[0], step))
     return out / (4 * np.pi)
 
 

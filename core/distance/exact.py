@@ -12,11 +12,12 @@ import threading
 
 import numpy as np
 
+from ..parallel import map_chunks
+
 # Stand-in for "no site on this line": finite, so envelope arithmetic never meets inf - inf,
 # and representable in float32, so float32 intermediates can carry it.
 _BIG = 1e30
 _CHUNK_VOXELS = 5 << 19
-_THREADS = 2
 
 
 def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
@@ -98,19 +99,6 @@ def _buffers(scratch, rows, L, work=np.float64):
     return tuple(scratch[k][:size].reshape(rows, L) for k in ("g", "z", "b"))
 
 
-def _map_chunks(fn, items):
-    """Run ``fn`` over ``items`` on two threads: NumPy releases the GIL inside its loops."""
-    items = list(items)
-    if len(items) < 2 or _THREADS < 2:
-        for it in items:
-            fn(it)
-        return
-    from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(_THREADS) as ex:
-        for _ in ex.map(fn, items):
-            pass
-
-
 def envelope_pass(f, axis, w, work=np.float64):
     """In place: f <- min_q f[..q..] + w**2 (p - q)**2 along ``axis`` of a 3-D array.
 
@@ -147,7 +135,7 @@ def envelope_pass(f, axis, w, work=np.float64):
         if dst is not blk:
             blk[:, rr, bb] = dst
 
-    _map_chunks(chunk, range(0, a, rows))
+    map_chunks(chunk, range(0, a, rows))
 
 
 def _row_squared(sites, wx, dtype):
@@ -167,7 +155,7 @@ def _row_squared(sites, wx, dtype):
         np.multiply(blk, blk, out=blk)
         blk[d >= far] = none
 
-    _map_chunks(rows, range(0, sites.shape[0], step))
+    map_chunks(rows, range(0, sites.shape[0], step))
     return f
 
 
@@ -251,7 +239,7 @@ def edt_squared_band(sites, spacing, band):
         np.multiply(blk, blk, out=blk)
         np.minimum(blk, cap, out=blk)
 
-    _map_chunks(rows, range(0, nz, step))
+    map_chunks(rows, range(0, nz, step))
     for axis in (1, 0):
         radius = int(np.floor(band / sp[axis]))
         if radius <= 0:
@@ -266,7 +254,7 @@ def edt_squared_band(sites, spacing, band):
             sl[other] = slice(c0, c0 + cstep)
             _window_lines(g[tuple(sl)], sp[axis], radius, cap)
 
-        _map_chunks(work, range(0, m, cstep))
+        map_chunks(work, range(0, m, cstep))
     return f
 
 
