@@ -276,7 +276,9 @@ def _visit_large(tri, ids, grid, band, scatter):
     """Large triangles: the slab of voxels within band of the plane, over their bbox."""
     h = grid.spacing[0]
     shape = np.array(grid.shape)
-    for t in ids:
+    lock = threading.Lock()
+
+    def one(t):
         lo = np.floor(grid.world_to_index(tri.verts[t].min(axis=0) - band)).astype(np.int64)
         hi = np.ceil(grid.world_to_index(tri.verts[t].max(axis=0) + band)).astype(np.int64)
         lo, hi = np.maximum(lo, 0), np.minimum(hi, shape - 1)
@@ -303,7 +305,10 @@ def _visit_large(tri, ids, grid, band, scatter):
         d2 = _pair_d2(tri, np.array([[t]]), w[..., 0], w[..., 1], w[..., 2])
         ok &= d2 <= band * band
         flat = np.ravel_multi_index(tuple(vox[ok].T), grid.shape)
-        scatter.add(flat, d2[ok], np.full(int(ok.sum()), t))
+        with lock:
+            scatter.add(flat, d2[ok], np.full(int(ok.sum()), t))
+
+    map_chunks(one, ids)
 
 
 # ----------------------------------------------------------------------- sign

@@ -128,3 +128,20 @@ def fractal(points, octaves=4, seed=0, dtype=np.float64):
 def bozo(points, seed=0, bands=(-0.15, 0.15)):
     """Perlin's (1985) bozo texture: the noise value cut into colour-band indices 0..len(bands)."""
     return np.searchsorted(np.asarray(bands, dtype=np.float64), noise(points, seed))
+
+
+def hash01(cells, seed=0, k=3):
+    """k pseudo-random numbers in [0, 1) per integer lattice cell (..., 3): a splitmix hash."""
+    c = np.asarray(cells, dtype=np.int64).astype(np.uint64)
+    with np.errstate(over="ignore"):
+        x = (c[..., 0] * np.uint64(0x9E3779B97F4A7C15) ^ c[..., 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+             ^ c[..., 2] * np.uint64(0x165667B19E3779F9) ^ np.uint64(int(seed) & 0xFFFFFFFF))
+        out = []
+        for _ in range(k):
+            x = x + np.uint64(0x9E3779B97F4A7C15)
+            z = x
+            z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+            z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+            z = z ^ (z >> np.uint64(31))
+            out.append((z >> np.uint64(11)).astype(np.float64) / float(1 << 53))
+    return np.stack(out, axis=-1)

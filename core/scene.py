@@ -144,7 +144,10 @@ def build_field(s):
     amax = displacement_bound(tex)
     reach = r_outer + amax
     f = s["field"]
-    h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * reach) / int(f.get("resolution", 96))
+    if kind == "volume":
+        h = float(data.spacing.min())  # a volume brings its own voxels
+    else:
+        h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * reach) / int(f.get("resolution", 96))
     # A few voxels beyond the reach, so empty-space skipping has room to see (see render).
     band = reach + 8 * h
     if kind == "mesh":
@@ -161,6 +164,10 @@ def _to_world(tex, size):
         if st["op"] == "warp":
             st["amplitude"] = float(st.get("amplitude", 0.1)) * size
             st["frequency"] = float(st.get("frequency", 1.0)) / size
+        elif st["op"] == "fur":
+            for key in ("spacing", "length", "radius"):
+                st[key] = float(st.get(key, {"spacing": 0.03, "length": 0.1, "radius": 0.006}[key])) * size
+            st["curl"] = float(st.get("curl", 0.0)) / size
         elif st["op"] == "sine":
             st["frequency"] = float(st.get("frequency", 1.0)) / size
     col = tex.get("colour", {})
@@ -205,9 +212,10 @@ def render(scene, field=None):
     grid, r_inner, r_outer, amax = field if field is not None else build_field(s)
     t_field = time.perf_counter() - t0
     tex = s["texture_resolved"]
-    h = float(grid.spacing[0])
+    h = float(grid.spacing.min())
     m = s["march"]
-    step = float(m["step"]) if m.get("step") is not None else h
+    # Default step: the texture's own (in voxels; fine detail such as fur asks for less), else one voxel.
+    step = float(m["step"]) if m.get("step") is not None else float(tex.get("step", 1.0)) * h
     lo, hi = grid.bounds()
     if s.get("camera"):
         cam = s["camera"]

@@ -11,7 +11,9 @@ Steps run in order. Position steps change the point at which the object is looke
      "octaves": n, "axes": "xyz" (each component its own noise) or "x"/"y"/"z", "sign": 1}
     {"op": "bias", "b": b}  {"op": "gain", "g": g}  {"op": "schlick_bias", "a": a}
     {"op": "schlick_gain", "a": a}  {"op": "scale", "k": k}
-    {"op": "sine", "axis": "z", "frequency": f, "depth": m}   (bands: D *= 1 - m (1 - sin)/2)
+    {"op": "sine", "axis": "z", "frequency": f, "depth": m, "phase": 0}   (bands: D *= 1 - m (1 - sin)/2;
+        phase in turns, 0.25 makes it a cosine)
+    {"op": "fur", "spacing": s, "length": L, "radius": r, "curl": c}   (Fig. 4e, see ``_fur``)
 
 Colour models: {"model": "ramp", "stops": [[D, r, g, b], ...], "emission": e} (emissive,
 by density: fire); {"model": "solid", "rgb": [r, g, b]} and {"model": "bozo", "rgbs":
@@ -24,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import dmf as _dmf
-from .noise import bozo, fractal, noise, turbulence
+from .noise import bozo, fractal, hash01, noise, turbulence
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 _NOISE_MAX = 1.04  # improved noise peaks a little above 1 (measured 1.027)
@@ -65,24 +67,32 @@ def validate_texture(tex):
             _num(st, "amplitude", 0.1, 0, 1e6, where)
             _num(st, "frequency", 1.0, 0, 1e6, where)
             _num(st, "octaves", 4, 1, 24, where)
+            _num(st, "sign", 1.0, -1, 1, where)
             if st.get("axes", "xyz") not in ("xyz", "x", "y", "z"):
                 raise ValueError(f"{where}: axes must be 'xyz', 'x', 'y' or 'z', got {st.get('axes')!r}")
         elif op in DENSITY_OPS:
             _num(st, DENSITY_OPS[op][0], None, 0, 1, where)
         elif op == "scale":
             _num(st, "k", None, 0, 1e6, where)
+        elif op == "fur":
+            _num(st, "spacing", 0.03, 1e-6, 10, where)
+            _num(st, "length", 0.1, 1e-6, 10, where)
+            _num(st, "radius", 0.006, 1e-7, 10, where)
+            _num(st, "curl", 0.0, -1e3, 1e3, where)
         elif op == "sine":
             _num(st, "frequency", 1.0, 0, 1e6, where)
             _num(st, "depth", 0.5, 0, 1, where)
+            _num(st, "phase", 0.0, -1e6, 1e6, where)
             if st.get("axis", "z") not in _AXES:
                 raise ValueError(f"{where}: axis must be 'x', 'y' or 'z'")
         else:
-            raise ValueError(f"{where}: unknown op {op!r}; known: warp, scale, sine, {', '.join(DENSITY_OPS)}")
+            raise ValueError(f"{where}: unknown op {op!r}; known: warp, scale, sine, fur, {', '.join(DENSITY_OPS)}")
     col = tex.get("colour", {"model": "solid", "rgb": [0.8, 0.8, 0.8]})
     if col.get("model") not in ("ramp", "solid", "bozo"):
         raise ValueError(f"texture colour model must be 'ramp', 'solid' or 'bozo', got {col.get('model')!r}")
     _num(tex, "opacity", 8.0, 0, 1e9, "texture")
     _num(tex, "r_outer", 0.12, 1e-6, 10, "texture")
+    _num(tex, "step", 1.0, 1e-3, 100, "texture")
     return tex
 
 
@@ -90,6 +100,9 @@ def displacement_bound(tex):
     """Largest distance any warp step can move a point (sum over steps)."""
     total = 0.0
     for st in tex.get("chain", []):
+        if st["op"] == "fur":  # filaments reach their length beyond the surface
+            total += float(st.get("length", 0.1)) + float(st.get("radius", 0.006))
+            continue
         if st["op"] != "warp":
             continue
         a = float(st.get("amplitude", 0.1))
@@ -120,6 +133,37 @@ def _warp(p, st, seed, index):
     return out
 
 
+def _fur(p, d, grad, st, seed):
+    """Curled fur (Fig. 4e): filaments grown along the normal from random surface roots.
+
+    Roots: one random point per cell of a lattice of pitch ``spacing`` (the 8 cells around
+    the point's foot on the surface are searched), projected onto the tangent plane there.
+    A filament rises along the normal n; with ``curl`` it winds round its root (radius
+    growing with height h, ``curl`` turns per unit length). Density is a Gaussian of the
+    distance to the filament axis (``radius``), tapering to 0 at ``length``.
+    """
+    lam, L = float(st.get("spacing", 0.03)), float(st.get("length", 0.1))
+    rho, curl = float(st.get("radius", 0.006)), float(st.get("curl", 0.0))
+    n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
+    h = np.clip(np.nan_to_num(d, nan=L), 0.0, None)
+    foot = p - h[:, None] * n
+    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
+    t2 = np.cross(n, t1)
+    ang = 2 * np.pi * curl * h
+    wind = (0.5 * lam * np.minimum(h / L, 1.0))[:, None] * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
+    base = np.floor(foot / lam - 0.5).astype(np.int64)
+    best = np.full(len(p), np.inf)
+    for corner in np.ndindex(2, 2, 2):
+        cell = base + np.array(corner)
+        root = (cell + hash01(cell, seed)) * lam
+        root -= np.einsum("ij,ij->i", root - foot, n)[:, None] * n  # onto the tangent plane
+        axis = root + h[:, None] * n + wind
+        best = np.minimum(best, np.einsum("ij,ij->i", p - axis, p - axis))
+    taper = np.clip(1.0 - h / L, 0.0, 1.0)
+    return np.exp(-best / (rho * rho)) * taper
+
+
 def _ramp(stops, D):
     s = np.asarray(stops, dtype=np.float64)
     return np.stack([np.interp(D, s[:, 0], s[:, 1 + i]) for i in range(3)], axis=1)
@@ -138,6 +182,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
     ldir = np.asarray(light.get("direction", (-0.4, -0.6, 0.7)), dtype=np.float64)
     ldir = ldir / np.linalg.norm(ldir)
     ambient = float(light.get("ambient", 0.25))
+    fur_length = max([float(st.get("length", 0.1)) for st in chain if st["op"] == "fur"], default=0.0)
     lrgb = np.asarray(light.get("rgb", (1.0, 1.0, 1.0)), dtype=np.float64)
 
     def sample(p):
@@ -153,8 +198,11 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
                 D = fn(float(st[key]), D)
             elif op == "scale":
                 D = np.clip(D * float(st["k"]), 0.0, 1.0)
+            elif op == "fur":
+                D = np.maximum(D, _fur(p, distance(p), gradient(p), st, seed))
             elif op == "sine":
-                s = np.sin(2 * np.pi * float(st.get("frequency", 1.0)) * p[:, _AXES[st.get("axis", "z")]])
+                s = np.sin(2 * np.pi * (float(st.get("frequency", 1.0)) * p[:, _AXES[st.get("axis", "z")]]
+                                        + float(st.get("phase", 0.0))))
                 D = D * (1.0 - float(st.get("depth", 0.5)) * (1.0 - s) / 2.0)
         model = col.get("model")
         if model == "ramp":
@@ -170,6 +218,8 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
             nrm = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
             lam = np.clip(nrm @ ldir, 0.0, 1.0)
             rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
+            if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
+                rgb = rgb * (0.25 + 0.75 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
         return D, rgb
 
     return sample

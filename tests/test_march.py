@@ -119,3 +119,44 @@ def test_camera_rays_are_unit_and_centred():
 def test_bad_scenes_are_refused_clearly(scene, words):
     with pytest.raises(ValueError, match=words):
         render(scene) if "r_inner" in scene else validate(scene)
+
+
+def test_a_missed_pixel_is_exactly_the_background():
+    bg = [0.1, 0.2, 0.3]
+    img, _ = render({**SMALL, "image": {"width": 30, "height": 30, "background": bg}})
+    assert np.array_equal(img[0, 0], np.array(bg + [1.0], dtype=np.float32))  # corner ray misses
+    clear, _ = render({**SMALL, "image": {"width": 30, "height": 30, "background": None}})
+    assert clear[0, 0, 3] == 0 and np.all(clear[0, 0, :3] == 0)
+
+
+def test_plateau_normals_are_finite():
+    from core.texture import make_sampler
+    flat = lambda p: np.full(len(p), -1.0)  # deep inside: D = 1, gradient 0
+    sample = make_sampler({"chain": [], "colour": {"model": "solid", "rgb": [1, 1, 1]}},
+                          flat, lambda p: np.zeros_like(p), 0.0, 0.5)
+    D, rgb = sample(np.zeros((5, 3)))
+    assert np.all(D == 1) and np.all(np.isfinite(rgb))
+
+
+def test_every_preset_renders_and_they_differ():
+    from core.presets import names
+    imgs = {}
+    for name in names():
+        img, info = render({"image": {"width": 32, "height": 32}, "field": {"resolution": 24},
+                            "texture": {"preset": name}})
+        assert np.all(np.isfinite(img)) and info["samples"] > 0
+        imgs[name] = img[8:24, 8:24]  # the object, not the background around it
+    assert {"noise", "melt", "fractal", "fire", "fur", "melting_fire", "camouflage"} <= set(imgs)
+    keys = sorted(imgs)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            assert np.abs(imgs[a] - imgs[b]).mean() > 0.01, (a, b)
+
+
+def test_shared_parameter_overrides_reach_every_warp():
+    from core.presets import load
+    tex = load("melting_fire", frequency=7.0, amplitude=0.3)
+    warps = [s for s in tex["chain"] if s["op"] == "warp"]
+    assert len(warps) == 2 and all(s["frequency"] == 7.0 and s["amplitude"] == 0.3 for s in warps)
+    with pytest.raises(ValueError, match="not one of"):
+        load("fire", colour="red")

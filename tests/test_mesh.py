@@ -188,3 +188,17 @@ def test_bad_grid_settings_are_refused_clearly():
         mesh_distance_field(v, f, 0.1, -1)
     with pytest.raises(ValueError, match=r"GiB.*larger voxel_size"):
         mesh_distance_field(v, f, 1e-4, 0.3)
+
+
+def test_mesh_files_in_every_supported_format(tmp_path):
+    trimesh = pytest.importorskip("trimesh")
+    v, f = icosphere(1, 1.0)
+    m = trimesh.Trimesh(v, f, process=False)
+    for ext in ("obj", "off", "stl", "ply"):
+        path = tmp_path / f"s.{ext}"
+        m.export(path)
+        rv, rf = read_mesh(path)
+        tri = rv[rf]
+        assert rf.shape == f.shape
+        np.testing.assert_allclose(np.sort(tri.reshape(-1, 3), axis=0), np.sort(v[f].reshape(-1, 3), axis=0),
+                                   atol=1e-5)  # same triangles (STL stores float32, unwelded)

@@ -124,3 +124,13 @@ def test_soft_object_and_sphere():
         soft_object(d, 1.0, 1.0)
     with pytest.raises(ValueError, match="r_inner must be smaller"):
         soft_sphere(p, 2.0, 1.0)
+
+
+def test_sine_control_and_phase():
+    from core.texture import make_sampler
+    tex = {"chain": [{"op": "sine", "axis": "x", "frequency": 1.0, "depth": 1.0, "phase": 0.25}],
+           "colour": {"model": "ramp", "stops": [[0, 0, 0, 0], [1, 1, 1, 1]]}}
+    sample = make_sampler(tex, lambda p: np.full(len(p), -1.0), lambda p: np.zeros_like(p), 0.0, 1.0)
+    x = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.25, 0, 0]])
+    D, _ = sample(x)
+    np.testing.assert_allclose(D, [1.0, 0.0, 0.5], atol=1e-12)  # a cosine band: 1 at 0, 0 at 1/2

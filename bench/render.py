@@ -1,0 +1,86 @@
+"""Rendering: speed against error for the default scene and a CT head.
+
+    python bench/render.py [--quick] [--size N]
+
+For each scene: a reference render at a fine step (a quarter voxel, no skipping), then
+renders at coarser steps with and without empty-space skipping. Columns: step (voxels),
+skipping, time (march only; the distance field is built once per scene and timed apart),
+samples evaluated, samples skipped, RMSE and max error of RGBA against the reference, and
+the images' max difference between skip and no-skip at the same step (should be ~0).
+Noise throughput (points per second per octave) is measured first.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.noise import noise  # noqa: E402
+from core.scene import build_field, render, validate  # noqa: E402
+
+CTHEAD = ROOT.parent / "shared" / "datasets" / "volumes" / "unc_cthead_8bit.nhdr"
+
+
+def noise_rate():
+    p = np.random.default_rng(0).random((1_000_000, 3)) * 50
+    out = []
+    for dt in (np.float64, np.float32):
+        best = np.inf
+        for _ in range(3):
+            t = time.perf_counter()
+            noise(p, dtype=dt)
+            best = min(best, time.perf_counter() - t)
+        out.append((dt.__name__, 1.0 / best))
+    return out
+
+
+def run(name, scene, steps):
+    s = validate(scene)
+    t = time.perf_counter()
+    field = build_field(s)
+    t_field = time.perf_counter() - t
+    h = field[0].spacing[0]
+    print(f"\n#### {name}\n\ngrid {field[0].shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
+    print("| step (voxels) | skipping | march (s) | samples | skipped | RMSE | max error | skip vs no-skip max diff |")
+    print("|---|---|---|---|---|---|---|---|")
+    ref, info = render({**scene, "march": {"step": 0.25 * h, "skip": False, "jitter": False}}, field=field)
+    print(f"| 0.25 (reference) | no | {info['march_seconds']:.2f} | {info['samples']} | 0 | 0 | 0 | |", flush=True)
+    for st in steps:
+        imgs = {}
+        for skip in (False, True):
+            img, info = render({**scene, "march": {"step": st * h, "skip": skip, "jitter": False}}, field=field)
+            imgs[skip] = img
+            e = img.astype(np.float64) - ref
+            diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip else ""
+            print(f"| {st:g} | {'yes' if skip else 'no'} | {info['march_seconds']:.2f} | {info['samples']} | "
+                  f"{info['skipped']} | {np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--size", type=int, default=256)
+    args = ap.parse_args()
+    for dt, rate in noise_rate():
+        print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
+    steps = [0.5, 1.0, 2.0] if not args.quick else [1.0]
+    img = {"width": args.size, "height": args.size}
+    run("default scene: fire on a dodecahedron", {"image": img}, steps)
+    if CTHEAD.exists():
+        run("UNC CThead (bone, f >= 150.5), noise", {
+            "source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
+            "texture": {"preset": "noise"}, "image": img, "field": {"resolution": 128},
+            "camera": {"position": [128, -420, 280], "target": [128, 128, 99], "up": [0, 0, 1], "fov": 40}},
+            steps)
+    else:
+        print(f"(skipping the CThead: {CTHEAD} not found)")
+
+
+if __name__ == "__main__":
+    main()
