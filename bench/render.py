@@ -36,7 +36,7 @@ def noise_rate():
             t = time.perf_counter()
             noise(p, dtype=dt)
             best = min(best, time.perf_counter() - t)
-        out.append((dt.__name__, 1.0 / best))
+        out.append((dt.__name__, p.shape[0] / best))
     return out
 
 
@@ -45,7 +45,7 @@ def run(name, scene, steps):
     t = time.perf_counter()
     field = build_field(s)
     t_field = time.perf_counter() - t
-    h = field[0].spacing[0]
+    h = float(field[0].spacing.min())
     print(f"\n#### {name}\n\ngrid {field[0].shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
     print("| step (voxels) | skipping | march (s) | samples | skipped | RMSE | max error | skip vs no-skip max diff |")
     print("|---|---|---|---|---|---|---|---|")
