@@ -121,7 +121,11 @@ def _load_source(src):
 
 
 def build_field(s):
-    """Signed distance Grid of the scene's object, plus the radii and displacement used."""
+    """(grid, r_inner, r_outer, max displacement, texture in world units) for a validated scene.
+
+    The texture comes back with its lengths scaled to the object, ready for ``render``; reuse
+    the whole tuple as ``render(scene, field=...)`` to render variations without rebuilding.
+    """
     from .distance import distance_field, segment
     from .mesh import mesh_distance_field
     kind, data = _load_source(s["source"])
@@ -140,7 +144,7 @@ def build_field(s):
     # Default soft region: the texture's own (object units), else 12 % of the object's size.
     r_outer = float(s.get("r_outer", r_inner + float(s["texture_resolved"].get("r_outer", 0.12)) * size))
     check_radii(r_inner, r_outer)
-    tex = s["texture_resolved"] = _to_world(s["texture_resolved"], size)
+    tex = _to_world(s["texture_resolved"], size)
     amax = displacement_bound(tex)
     reach = r_outer + amax
     f = s["field"]
@@ -154,7 +158,7 @@ def build_field(s):
         grid = mesh_distance_field(data[0], data[1], h, band)
     else:
         grid = distance_field(data, s["source"]["threshold"], band=band)
-    return grid, r_inner, r_outer, amax
+    return grid, r_inner, r_outer, amax, tex
 
 
 def _to_world(tex, size):
@@ -205,13 +209,12 @@ def _mix(x):
 def render(scene, field=None):
     """Render a scene dict. Returns (rgba float32 (H, W, 4), info dict).
 
-    ``field``: an optional precomputed (grid, r_inner, r_outer, amax) to reuse.
+    ``field``: an optional ``build_field`` result to reuse (same source, radii and texture).
     """
     s = validate(scene)
     t0 = time.perf_counter()
-    grid, r_inner, r_outer, amax = field if field is not None else build_field(s)
+    grid, r_inner, r_outer, amax, tex = field if field is not None else build_field(s)
     t_field = time.perf_counter() - t0
-    tex = s["texture_resolved"]
     h = float(grid.spacing.min())
     m = s["march"]
     # Default step: the texture's own (in voxels; fine detail such as fur asks for less), else one voxel.
