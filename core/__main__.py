@@ -124,6 +124,9 @@ def main(argv=None):
     except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except (KeyError, TypeError) as e:  # a malformed scene file: still one line, no traceback
+        print(f"error: malformed input ({type(e).__name__}: {e})", file=sys.stderr)
+        return 2
     return 0
 
 

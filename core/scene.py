@@ -98,6 +98,18 @@ def validate(scene):
         raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
+    cam = s.get("camera")
+    if cam is not None:
+        if not isinstance(cam, dict):
+            raise ValueError("camera must be an object with position and target")
+        if cam.get("type", "perspective") not in ("perspective", "orthographic"):
+            raise ValueError(f"camera.type must be 'perspective' or 'orthographic', got {cam.get('type')!r}")
+        for key in ("position", "target") + (("up",) if "up" in cam else ()):
+            v = cam.get(key)
+            if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(np.isfinite(float(x)) for x in v)):
+                raise ValueError(f"camera.{key} must be 3 finite numbers (x, y, z), got {v!r}")
+        if not 0 < float(cam.get("fov", 40.0)) < 180:
+            raise ValueError(f"camera.fov must lie in (0, 180) degrees, got {cam.get('fov')}")
     s["texture_resolved"] = resolve_texture(s["texture"])
     return s
 

@@ -115,6 +115,8 @@ def test_camera_rays_are_unit_and_centred():
     ({"march": {"step": -1}}, "march.step"),
     ({"colour": 1}, "unknown scene key"),
     ({"r_inner": 0.5, "r_outer": 0.1}, "r_inner must be smaller"),
+    ({"camera": {"target": [0, 0, 0]}}, "camera.position"),
+    ({"camera": {"position": [0, 0, 5], "target": [0, 0, 0], "fov": 200}}, "camera.fov"),
 ])
 def test_bad_scenes_are_refused_clearly(scene, words):
     with pytest.raises(ValueError, match=words):
