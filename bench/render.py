@@ -45,8 +45,8 @@ def run(name, scene, steps):
     t = time.perf_counter()
     field = build_field(s)
     t_field = time.perf_counter() - t
-    h = float(field[0].spacing.min())
-    print(f"\n#### {name}\n\ngrid {field[0].shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
+    h = float(field.grid.spacing.min())
+    print(f"\n#### {name}\n\ngrid {field.grid.shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
     print("| step (voxels) | skipping | march (s) | samples | skipped | RMSE | max error | skip vs no-skip max diff |")
     print("|---|---|---|---|---|---|---|---|")
     ref, info = render({**scene, "march": {"step": 0.25 * h, "skip": False, "jitter": False}}, field=field)

@@ -109,3 +109,47 @@ def trilinear(values, idx, outside=np.nan):
     c1 = c10 * (1 - ty) + c11 * ty
     out[inside] = c0 * (1 - tz) + c1 * tz
     return out
+
+
+def _window_min_axis(a, axis, n):
+    """out[i] = min(a[i], ..., a[i + n - 1]) along ``axis`` (length len - n + 1)."""
+    m = np.moveaxis(a, axis, 0)
+    # Doubling: after k rounds each entry holds the min of 2^k consecutive entries.
+    width = 1
+    cur = m
+    while 2 * width <= n:
+        cur = np.minimum(cur[:-width], cur[width:])
+        width *= 2
+    out = np.minimum(cur[: len(cur) - (n - width)], cur[n - width:])
+    return np.moveaxis(out, 0, axis)
+
+
+def swept_minimum(grid, lo, hi):
+    """Lower bound of min over b in the box [lo, hi] of d(x + b), on the grid's voxels.
+
+    ``lo``/``hi`` are world (x, y, z) offsets. Each voxel gets the minimum over the voxels
+    whose offset lies in the box widened by three voxels per side (the widening covers the
+    cells of x, of x + b and trilinear interpolation, see ``core.scene``). Outside the grid
+    the field is continued as edge value minus the distance to the edge, a lower bound of a
+    1-Lipschitz field, so windows that leave the grid stay safe.
+    """
+    v = np.asarray(grid.values, dtype=np.float32)
+    lo_zyx = np.asarray(lo, dtype=np.float64)[::-1]
+    hi_zyx = np.asarray(hi, dtype=np.float64)[::-1]
+    out = v
+    for axis in range(3):
+        h = float(grid.spacing[axis])
+        a0 = int(np.floor(lo_zyx[axis] / h)) - 3
+        a1 = int(np.ceil(hi_zyx[axis] / h)) + 3
+        before, after = max(0, -a0), max(0, a1)
+        n = out.shape[axis]
+        idx = np.arange(-before, n + after)
+        ramp = (np.maximum(0, -idx) + np.maximum(0, idx - (n - 1))) * h
+        shape = [1, 1, 1]
+        shape[axis] = len(idx)
+        padded = np.take(out, np.clip(idx, 0, n - 1), axis=axis) - ramp.reshape(shape).astype(np.float32)
+        out = _window_min_axis(padded, axis, a1 - a0 + 1)
+        sl = [slice(None)] * 3
+        sl[axis] = slice(a0 + before, a0 + before + n)
+        out = out[tuple(sl)]
+    return Grid(out, grid.spacing, grid.origin)

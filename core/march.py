@@ -72,7 +72,8 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
 
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
     (already shaded) colour of that sample. ``sigma`` is the opacity per unit length at
-    D = 1. Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
+    D = 1; a sampler may instead return a third array, the extinction per unit length of
+    each sample (blended textures of different opacity, ``core.control``). Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
     """
     n = origins.shape[0]
     rgb = np.zeros((n, 3))
@@ -103,8 +104,10 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
         if not now.size:
             continue
         stats["samples"] += now.size
-        D, c = sample(p)
-        a = 1.0 - np.exp(-sigma * D * step)
+        out = sample(p)
+        D, c = out[0], out[1]
+        ext = out[2] if len(out) > 2 else sigma * D  # layered textures bring their own opacity
+        a = 1.0 - np.exp(-ext * step)
         solid = D >= 1.0  # the inner surface: opaque
         a = np.where(solid, 1.0, a)
         w = (1.0 - alpha[now]) * a

@@ -3,34 +3,48 @@
     {
       "source": {"type": "shape", "name": "dodecahedron"}          # or
                 {"type": "mesh", "path": "pawn.obj"}                # OBJ, OFF, STL (PLY via trimesh)
+                {"type": "mesh", "vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}
                 {"type": "volume", "path": "head.nhdr", "threshold": 150.5, "isotropic": false},
       "field": {"resolution": 96} | {"voxel_size": 0.02},        # voxels along the longest side
       "r_inner": 0.0, "r_outer": 0.15,                            # world units (default: from size)
       "texture": {"preset": "fire", "frequency": 3.0, ...} | {"chain": [...], "colour": {...}},
                  # texture lengths (amplitude, 1/frequency) are in object units: largest side = 1
+      "layers": [{"texture": {...}, "clip": {"type": "plane", "normal": [0, 0, 1], "offset": 0,
+                  "invert": false}, "blend": 0.1}],            # over "texture", in order (core.control)
       "camera": {"type": "perspective", "position": [...], "target": [...], "up": [0, 0, 1], "fov": 40},
       "light": {"direction": [-0.4, -0.6, 0.7], "ambient": 0.25},
       "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},   # null: transparent
       "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001},     # step: world units
-      "seed": 0
+      "seed": 0,
+      "animation": {"frames": [1, 24], "tracks": [{"path": "texture.frequency",
+                    "keys": [[1, 1.0], [24, 4.0]], "interpolation": "linear"}]}
     }
 
 Everything is optional; missing parts take the defaults above (the built-in default scene
-is a fire hypertexture on a dodecahedron). The distance field is computed only within the
-band the texture can reach: r_outer plus the chain's largest displacement.
+is a fire hypertexture on a dodecahedron). A layer's texture of ``{"chain": []}`` is the
+bare soft object; ``blend`` is a width in world units (0: a hard clip). The distance field
+is computed only within the band the textures can reach: r_outer plus the largest
+displacement of any texture in any frame, so every frame of an animation shares one field
+(and one automatic camera). Inline mesh arrays may be NumPy arrays when the scene is built
+in memory (the Blender add-on does so); files hold lists.
 """
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import os
 import time
+from collections import OrderedDict
+from dataclasses import dataclass, field as _dc_field
 
 import numpy as np
 
-from . import presets
-from .grid import Grid
+from . import control, presets
+from .grid import Grid, swept_minimum
 from .march import camera_rays, march, ray_box
 from .soft import check_radii
-from .texture import displacement_bound, make_sampler, validate_texture
+from .texture import displacement_bound, displacement_box, make_sampler, validate_texture
 
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
@@ -40,14 +54,16 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-_KEYS = {"source", "field", "r_inner", "r_outer", "texture", "camera", "light", "image", "march", "seed"}
+_KEYS = {"source", "field", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+         "march", "seed", "animation"}
+BARE = {"chain": []}  # the soft object itself, untextured
 
 
 def default_scene():
     return copy.deepcopy(DEFAULT)
 
 
-_WHOLE = ("source", "texture", "camera")  # replaced as a whole, never merged key by key
+_WHOLE = ("source", "texture", "camera", "layers")  # replaced as a whole, never merged key by key
 
 
 def _merge(base, over):
@@ -62,25 +78,56 @@ def _merge(base, over):
 
 def resolve_texture(tex):
     """A texture spec (preset name with overrides, or a full chain) -> a full texture dict."""
+    if tex is None:
+        tex = BARE
+    if not isinstance(tex, dict):
+        raise ValueError(f"a texture must be a dict (a preset name with overrides, or a chain), got {tex!r}")
     if "preset" in tex:
         over = {k: v for k, v in tex.items() if k != "preset"}
         return validate_texture(presets.load(tex["preset"], **over))
-    return validate_texture(tex)
+    return validate_texture(copy.deepcopy(tex))
 
 
-def validate(scene):
-    """Fill defaults and check a scene; raises ValueError naming the bad field."""
+def _validate_layers(layers):
+    if not isinstance(layers, list):
+        raise ValueError("layers must be a list of {texture, clip, blend} objects")
+    out = []
+    for i, layer in enumerate(layers):
+        if not isinstance(layer, dict) or "clip" not in layer:
+            raise ValueError(f"layers[{i}] must be an object with a 'clip' surface (and a texture, a blend width)")
+        unknown = set(layer) - {"texture", "clip", "blend"}
+        if unknown:
+            raise ValueError(f"layers[{i}]: unknown key(s) {sorted(unknown)}; known: blend, clip, texture")
+        control.validate_clip(layer["clip"])
+        try:
+            width = float(layer.get("blend", 0.0))
+        except (TypeError, ValueError):
+            width = np.nan
+        if not (np.isfinite(width) and width >= 0):
+            raise ValueError(f"layers[{i}].blend must be a width >= 0 in world units (0: a hard clip), "
+                             f"got {layer.get('blend')!r}")
+        out.append(resolve_texture(layer.get("texture")))
+    return out
+
+
+def validate(scene, frame=None):
+    """Fill defaults and check a scene (at ``frame``, if animated); raises ValueError naming the bad field."""
     if not isinstance(scene, dict):
         raise ValueError(f"a scene must be a JSON object (dict), got {type(scene).__name__}")
     unknown = set(scene) - _KEYS
     if unknown:
         raise ValueError(f"unknown scene key(s) {sorted(unknown)}; known: {sorted(_KEYS)}")
-    s = _merge(DEFAULT, scene)
+    if scene.get("animation"):
+        start, _ = control.validate_animation(scene["animation"], _merge(DEFAULT, _static(scene)))
+        scene = control.scene_at(_merge(DEFAULT, scene), start if frame is None else frame)
+    s = _merge(DEFAULT, _static(scene))
     src = s["source"]
     if src.get("type") not in ("shape", "mesh", "volume"):
         raise ValueError(f"source.type must be 'shape', 'mesh' or 'volume', got {src.get('type')!r}")
-    if src["type"] in ("mesh", "volume") and not src.get("path"):
-        raise ValueError(f"source.path is required for a {src['type']} source")
+    if src["type"] == "mesh" and not src.get("path") and src.get("vertices") is None:
+        raise ValueError("a mesh source needs a 'path' or 'vertices' and 'faces'")
+    if src["type"] == "volume" and not src.get("path"):
+        raise ValueError("source.path is required for a volume source")
     if src["type"] == "volume" and src.get("threshold") is None:
         raise ValueError("source.threshold is required for a volume source")
     img = s["image"]
@@ -111,54 +158,150 @@ def validate(scene):
         if not 0 < float(cam.get("fov", 40.0)) < 180:
             raise ValueError(f"camera.fov must lie in (0, 180) degrees, got {cam.get('fov')}")
     s["texture_resolved"] = resolve_texture(s["texture"])
+    s["layers_resolved"] = _validate_layers(s.get("layers", []))
     return s
 
 
+def _static(scene):
+    return {k: v for k, v in scene.items() if k != "animation"}
+
+
+# ---- sources and fields ------------------------------------------------------------------
+
+class FieldCache:
+    """Loaded sources, distance fields and clip fields, keyed by what they depend on.
+
+    A key holds the source (file path with its size and modification time, or a hash of
+    inline arrays), the voxel size and the band; nothing else changes a field, so texture
+    edits and animation frames reuse it. Keeps the ``capacity`` most recent entries.
+    """
+
+    def __init__(self, capacity=8):
+        self.capacity = capacity
+        self._items = OrderedDict()
+        self.hits = self.misses = 0
+
+    def get(self, key, make):
+        if key in self._items:
+            self._items.move_to_end(key)
+            self.hits += 1
+            return self._items[key]
+        self.misses += 1
+        value = make()
+        self._items[key] = value
+        while len(self._items) > self.capacity:
+            self._items.popitem(last=False)
+        return value
+
+
+def _fingerprint(obj):
+    """A stable key for a source or clip dict: files by path, size and mtime; arrays by hash."""
+    def enc(v):
+        if isinstance(v, dict):
+            return {k: enc(x) for k, x in sorted(v.items())}
+        if isinstance(v, (list, tuple)) and len(v) > 16:
+            v = np.asarray(v)
+        if isinstance(v, np.ndarray):
+            a = np.ascontiguousarray(v)
+            return f"array{a.shape}{a.dtype}:{hashlib.sha1(a.view(np.uint8)).hexdigest()}"
+        if isinstance(v, (list, tuple)):
+            return [enc(x) for x in v]
+        return v
+    out = enc(obj)
+    if isinstance(obj, dict) and obj.get("path"):
+        try:
+            st = os.stat(obj["path"])
+            out["_file"] = [st.st_size, st.st_mtime_ns]
+        except OSError:
+            pass
+    return json.dumps(out, sort_keys=True, default=str)
+
+
+def _mesh_arrays(src, what):
+    from . import io
+    if src.get("path"):
+        return io.read_mesh(src["path"])
+    if src.get("faces") is None:
+        raise ValueError(f"{what}: inline 'vertices' need 'faces' too")
+    return np.asarray(src["vertices"], dtype=np.float64), np.asarray(src["faces"])
+
+
 def _load_source(src):
-    """(kind, payload): ('mesh', (V, F)) or ('volume', Grid)."""
+    """(kind, payload, lo, hi): ('mesh', (V, F)) or ('volume', Grid), and the object's box."""
     from . import io, shapes
+    from .distance import segment
     if src["type"] == "shape":
         name = src.get("name", "dodecahedron")
         makers = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3),
                   "box": shapes.box_mesh}
         if name not in makers:
             raise ValueError(f"source.name must be one of {sorted(makers)}, got {name!r}")
-        return "mesh", makers[name]()
-    if src["type"] == "mesh":
-        return "mesh", io.read_mesh(src["path"])
-    g = io.read_volume(src["path"])
-    if src.get("isotropic"):
-        g = Grid(g.values, (1.0, 1.0, 1.0), g.origin)
-    return "volume", g
-
-
-def build_field(s):
-    """(grid, r_inner, r_outer, max displacement, texture in world units) for a validated scene.
-
-    The texture comes back with its lengths scaled to the object, ready for ``render``; reuse
-    the whole tuple as ``render(scene, field=...)`` to render variations without rebuilding.
-    """
-    from .distance import distance_field, segment
-    from .mesh import mesh_distance_field
-    kind, data = _load_source(s["source"])
-    if kind == "mesh":
-        v = np.asarray(data[0], dtype=np.float64)
-        lo, hi = v.min(axis=0), v.max(axis=0)
+        kind, data = "mesh", makers[name]()
+    elif src["type"] == "mesh":
+        kind, data = "mesh", _mesh_arrays(src, "source")
     else:
-        g = data
-        idx = np.argwhere(segment(g.values, s["source"]["threshold"]))
-        if idx.size == 0:
-            raise ValueError("source.threshold leaves no object voxels in the volume")
-        lo, hi = g.index_to_world(idx.min(axis=0)), g.index_to_world(idx.max(axis=0))
-        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-    size = float((hi - lo).max())
+        g = io.read_volume(src["path"])
+        if src.get("isotropic"):
+            g = Grid(g.values, (1.0, 1.0, 1.0), g.origin)
+        kind, data = "volume", g
+    if kind == "mesh":
+        from .mesh import check_mesh
+        v = check_mesh(*data)[0]
+        return kind, data, v.min(axis=0), v.max(axis=0)
+    idx = np.argwhere(segment(data.values, src["threshold"]))
+    if idx.size == 0:
+        raise ValueError("source.threshold leaves no object voxels in the volume")
+    lo, hi = data.index_to_world(idx.min(axis=0)), data.index_to_world(idx.max(axis=0))
+    return kind, data, np.minimum(lo, hi), np.maximum(lo, hi)
+
+
+@dataclass
+class Field:
+    """A distance field built for a scene (``build_field``), reusable across renders.
+
+    ``reach``: r_outer plus the largest displacement it was built for (the band is wider);
+    ``view``: the box the automatic camera frames; ``size``: the object's largest side (the
+    texture's object unit); ``box``: the object's own bounds.
+    """
+    grid: Grid
+    size: float
+    reach: float
+    view: tuple
+    box: tuple
+    memo: dict = _dc_field(default_factory=dict, repr=False)
+
+
+def _radii(s, size):
     r_inner = float(s.get("r_inner", 0.0))
     # Default soft region: the texture's own (object units), else 12 % of the object's size.
     r_outer = float(s.get("r_outer", r_inner + float(s["texture_resolved"].get("r_outer", 0.12)) * size))
-    check_radii(r_inner, r_outer)
-    tex = _to_world(s["texture_resolved"], size)
-    amax = displacement_bound(tex)
-    reach = r_outer + amax
+    return check_radii(r_inner, r_outer)
+
+
+def _textures(s, size):
+    """World-scaled textures: the base, then each layer's."""
+    return [_to_world(s["texture_resolved"], size)] + [_to_world(t, size) for t in s["layers_resolved"]]
+
+
+def _reach(s, size):
+    r_inner, r_outer = _radii(s, size)
+    amax = max(displacement_bound(t) for t in _textures(s, size))
+    return r_outer + amax, r_outer + 0.5 * amax
+
+
+def build_field(s, cache=None, reach=None):
+    """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
+
+    ``reach``: (band reach, framing reach) to build for instead of the scene's own, e.g. the
+    largest over an animation. Reuse the result as ``render(scene, field=...)``.
+    """
+    from .distance import distance_field
+    from .mesh import mesh_distance_field
+    cache = cache if cache is not None else FieldCache(capacity=2)
+    skey = _fingerprint(s["source"])
+    kind, data, lo, hi = cache.get(("source", skey), lambda: _load_source(s["source"]))
+    size = float((hi - lo).max())
+    reach, frame_reach = reach if reach is not None else _reach(s, size)
     f = s["field"]
     if kind == "volume":
         h = float(data.spacing.min())  # a volume brings its own voxels
@@ -167,10 +310,22 @@ def build_field(s):
     # A few voxels beyond the reach, so empty-space skipping has room to see (see render).
     band = reach + 8 * h
     if kind == "mesh":
-        grid = mesh_distance_field(data[0], data[1], h, band)
+        grid = cache.get(("field", skey, h, band), lambda: mesh_distance_field(data[0], data[1], h, band))
     else:
-        grid = distance_field(data, s["source"]["threshold"], band=band)
-    return grid, r_inner, r_outer, amax, tex
+        grid = cache.get(("field", skey, band),
+                         lambda: distance_field(data, s["source"]["threshold"], band=band))
+    glo, ghi = grid.bounds()
+    c, half = (glo + ghi) / 2, (ghi - glo) / 2
+    pad = np.maximum(half - frame_reach, (ghi - glo) * 0.25)
+    return Field(grid, size, reach, (c - pad, c + pad), (lo, hi))
+
+
+def _scene_reach(scene, s, field_size):
+    """(band, framing) reach of a scene: over all its frames when it is animated."""
+    if not scene.get("animation"):
+        return _reach(s, field_size)
+    out = [_reach(validate(scene, fr), field_size) for fr in control.frames(scene)]
+    return max(r[0] for r in out), max(r[1] for r in out)
 
 
 def _to_world(tex, size):
@@ -218,26 +373,68 @@ def _mix(x):
     return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
 
 
-def render(scene, field=None):
-    """Render a scene dict. Returns (rgba float32 (H, W, 4), info dict).
+def _clip_weight(layer, fld, cache, what):
+    """p -> layer weight in [0, 1] for one layer's clip surface and blend width."""
+    surf = layer["clip"]
+    width = float(layer.get("blend", 0.0))
+    grid = fld.grid
+    if surf["type"] in ("plane", "sphere", "box"):
+        def dist(p):
+            return control.analytic_distance(surf, p)
+    else:
+        h = float(grid.spacing.min())
+        if surf["type"] == "mesh":
+            from .mesh import mesh_distance_field
+            band = width / 2 + 3 * h  # exact where the blend needs it; beyond, the sign
+            key = ("clip", _fingerprint({k: v for k, v in surf.items() if k != "invert"}),
+                   tuple(np.round(grid.origin, 9)), grid.shape, h, band)
+            clip = cache.get(key, lambda: mesh_distance_field(
+                *_mesh_arrays(surf, what), h, band,
+                bounds=grid.bounds(), shape=grid.shape))
+        else:
+            from . import io
+            clip = cache.get(("clip", _fingerprint(surf)), lambda: io.read_volume(surf["path"]))
+            lo, hi = fld.box
+            control.check_covers(clip, lo - fld.reach, hi + fld.reach, what)
 
-    ``field``: an optional ``build_field`` result to reuse (same source, radii and texture).
+        def dist(p):
+            return control.grid_distance(clip, p)
+    invert = bool(surf.get("invert", False))
+
+    def weight(p):
+        w = control.blend_weight(np.nan_to_num(dist(p), nan=-np.inf), width)
+        return 1.0 - w if invert else w
+    return weight
+
+
+def render(scene, field=None, frame=None, cache=None):
+    """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
+
+    ``field``: an optional ``build_field`` result to reuse (same source and field settings,
+    built for at least this scene's reach); ``cache``: a ``FieldCache`` shared between calls,
+    so fields are built once per source, voxel size and band.
     """
-    s = validate(scene)
+    s = validate(scene, frame)
+    cache = cache if cache is not None else FieldCache(capacity=4)
     t0 = time.perf_counter()
-    grid, r_inner, r_outer, amax, tex = field if field is not None else build_field(s)
+    if field is None:
+        kind, data, lo, hi = cache.get(("source", _fingerprint(s["source"])), lambda: _load_source(s["source"]))
+        field = build_field(s, cache, _scene_reach(scene, s, float((hi - lo).max())))
     t_field = time.perf_counter() - t0
+    grid = field.grid
+    r_inner, r_outer = _radii(s, field.size)
+    texs = _textures(s, field.size)
+    amax = max(displacement_bound(t) for t in texs)
+    if r_outer + amax > field.reach * (1 + 1e-9):
+        raise ValueError(f"the field given was built for a reach of {field.reach:.4g} but this scene needs "
+                         f"{r_outer + amax:.4g} (r_outer + displacement): build it for this scene")
     h = float(grid.spacing.min())
     m = s["march"]
+    tex = texs[0]
     # Default step: the texture's own (in voxels; fine detail such as fur asks for less), else one voxel.
-    step = float(m["step"]) if m.get("step") is not None else float(tex.get("step", 1.0)) * h
+    step = float(m["step"]) if m.get("step") is not None else min(float(t.get("step", 1.0)) for t in texs) * h
     lo, hi = grid.bounds()
-    if s.get("camera"):
-        cam = s["camera"]
-    else:  # frame the object and its soft region, not the whole padded grid
-        pad = (hi - lo) / 2 - (r_outer + 0.5 * amax)
-        c = (lo + hi) / 2
-        cam = _auto_camera(c - np.maximum(pad, (hi - lo) * 0.25), c + np.maximum(pad, (hi - lo) * 0.25))
+    cam = s.get("camera") or _auto_camera(*field.view)
     W, H = s["image"]["width"], s["image"]["height"]
     org, dirs = camera_rays(cam, W, H)
     tn, tf = ray_box(org, dirs, lo, hi)
@@ -255,22 +452,44 @@ def render(scene, field=None):
             g[:, i] = np.nan_to_num(a - b) / (2 * e)
         return g
 
-    sample = make_sampler(tex, distance, gradient, r_inner, r_outer, s.get("light"), int(s.get("seed", 0)))
-    # Trilinear interpolation of a 1-Lipschitz field is within h*sqrt(3) of it (a weighted
-    # mean of corners at most a cell diagonal away). So D(x) > 0 needs the true distance at
-    # x below r_outer + amax + h sqrt 3, and everything within
-    # d(p) - r_outer - amax - 2 h sqrt 3 of p is empty: a safe sphere-tracing step.
-    slack = 2.0 * np.sqrt(3.0) * h
+    seed = int(s.get("seed", 0))
+    light = s.get("light")
+
+    def sampler(t):
+        return make_sampler(t, distance, gradient, r_inner, r_outer, light, seed)
+
+    def sigma(t):
+        return float(t.get("opacity", 8.0)) / (r_outer - r_inner)
+
+    sample = sampler(tex)
+    if s.get("layers"):
+        layers = [(_clip_weight(layer, field, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
+                  for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
+        sample = control.layered_sampler(sample, sigma(tex), layers)
+    # Skipping (Hart 1996). D(p) > 0 needs the trilinear field below r_outer at q = p + b for
+    # an offset b in the textures' displacement box B, so at a grid corner c of q's cell,
+    # which is exact there; d is 1-Lipschitz, so for |x - p| <= t some point of p + B
+    # (widened by a cell) lies within r_outer + t of the surface. ``swept_minimum`` G holds,
+    # at each voxel, the minimum of the field over that box widened by three cells in all
+    # (the cells of p, of p + b and of its nearest voxel), so every such point y has
+    # d(y) >= G - |h| (|h| the cell diagonal), at all corners of p's cell and hence at their
+    # trilinear mean. Jumping t <= G(p) - |h| - r_outer is therefore safe.
+    boxes = [displacement_box(t) for t in texs]
+    blo = np.min([b[0] for b in boxes], axis=0)
+    bhi = np.max([b[1] for b in boxes], axis=0)
+    key = (tuple(blo), tuple(bhi))
+    if m.get("skip", True) and key not in field.memo:
+        field.memo[key] = swept_minimum(grid, blo, bhi)
+    slack = float(np.linalg.norm(grid.spacing))
 
     def skip(p):
-        d = grid.sample(p)
-        return np.where(np.isnan(d), 0.0, d - r_outer - amax - slack)
+        d = field.memo[key].sample(p)
+        return np.where(np.isnan(d), 0.0, d - r_outer - slack)
 
-    sigma = float(tex.get("opacity", 8.0)) / (r_outer - r_inner)
-    jit = _jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
+    jit = _jitter(W * H, seed) if m.get("jitter", True) else None
     t1 = time.perf_counter()
     rgba, stats = march(org, dirs, tn, tf, sample, step, skip if m.get("skip", True) else None, jit,
-                        float(m.get("epsilon", 1e-3)), sigma)
+                        float(m.get("epsilon", 1e-3)), sigma(tex))
     t_march = time.perf_counter() - t1
     img = rgba.reshape(H, W, 4)
     bg = s["image"].get("background")
@@ -283,5 +502,18 @@ def render(scene, field=None):
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
     info = {"field_seconds": t_field, "march_seconds": t_march, "samples": stats["samples"],
             "skipped": stats["skipped"], "steps": stats["steps"], "grid": grid.shape, "voxel_size": h,
-            "step": step, "r_inner": r_inner, "r_outer": r_outer, "max_displacement": amax}
+            "step": step, "r_inner": r_inner, "r_outer": r_outer, "max_displacement": amax,
+            "camera": cam}
     return img.astype(np.float32), info
+
+
+def render_frames(scene, cache=None, frames=None):
+    """Render an animated scene frame by frame: yields (frame, rgba, info).
+
+    Every frame renders exactly as ``render(scene, frame=N)`` alone would; the distance
+    field is built once (for the largest reach of any frame) and shared.
+    """
+    cache = cache if cache is not None else FieldCache(capacity=4)
+    for fr in (frames if frames is not None else control.frames(scene)):
+        img, info = render(scene, frame=fr, cache=cache)
+        yield fr, img, info

@@ -114,6 +114,39 @@ def displacement_bound(tex):
     return total
 
 
+def displacement_box(tex):
+    """Per-axis range [lo, hi] (x, y, z) of the offset q - p that the warp steps can make.
+
+    Tighter than ``displacement_bound`` where a warp moves one axis only, or one way only
+    (turbulence is never negative, so fire's lookups all move down): empty-space skipping
+    uses it (``core.grid.swept_minimum``). Offsets of successive steps add (a Minkowski sum).
+    Fur filaments may reach their length plus radius from the surface in any direction.
+    """
+    lo, hi = np.zeros(3), np.zeros(3)
+    for st in tex.get("chain", []):
+        if st["op"] == "fur":
+            r = float(st.get("length", 0.1)) + float(st.get("radius", 0.006))
+            lo -= r
+            hi += r
+            continue
+        if st["op"] != "warp":
+            continue
+        a = float(st.get("amplitude", 0.1))
+        kind = st.get("kind", "noise")
+        o = float(st.get("octaves", 4))
+        peak = a * _NOISE_MAX * (1.0 if kind == "noise" else (2.0 - 2.0 ** (1.0 - np.ceil(o))))
+        axes = [0, 1, 2] if st.get("axes", "xyz") == "xyz" else [_AXES[st["axes"]]]
+        sign = float(st.get("sign", 1.0))
+        for c in axes:
+            if kind == "turbulence":  # a sum of |noise|: one-sided
+                lo[c] += min(0.0, sign * peak)
+                hi[c] += max(0.0, sign * peak)
+            else:
+                lo[c] -= abs(sign) * peak
+                hi[c] += abs(sign) * peak
+    return lo, hi
+
+
 def _warp(p, st, seed, index):
     kind = st.get("kind", "noise")
     f = float(st.get("frequency", 1.0))

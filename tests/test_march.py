@@ -89,12 +89,15 @@ def test_skipping_gives_the_same_image_with_fewer_samples():
 
 def test_understated_displacement_bound_changes_the_image(monkeypatch):
     import core.scene as sc
-    scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 32},
-             "texture": {"preset": "noise", "amplitude": 0.2}, "r_outer": 0.05}
+    scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 64},
+             "texture": {"preset": "noise", "amplitude": 0.6}, "r_outer": 0.05}
     a, _ = render({**scene, "march": {"skip": True}})
-    monkeypatch.setattr(sc, "displacement_bound", lambda tex: 0.0)  # a false bound
+    # A false box for skipping only: the field and everything else stay the same.
+    monkeypatch.setattr(sc, "displacement_box", lambda tex: (np.zeros(3), np.zeros(3)))
     b, _ = render({**scene, "march": {"skip": True}})
     assert np.abs(a - b).max() > 1e-3
+    c, _ = render({**scene, "march": {"skip": False}})
+    assert np.abs(a - c).max() <= 1e-6  # the true box changes nothing
 
 
 def test_camera_rays_are_unit_and_centred():
