@@ -1,4 +1,4 @@
-"""Command line: ``python -m core field ...`` (see ``--help``).
+"""Command line: ``python -m core field|render ...`` (see ``--help``).
 
 Errors are printed as one line on stderr with exit status 2, never a traceback.
 """
@@ -32,8 +32,73 @@ def _parser():
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
     r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
+    r.add_argument("--clip", metavar="SURFACE",
+                   help="the texture applies on one side only: plane:NX,NY,NZ,D (where n.p + D >= 0), "
+                        "sphere:CX,CY,CZ,R (inside) or box:X0,Y0,Z0,X1,Y1,Z1 (inside)")
+    r.add_argument("--clip-mesh", metavar="FILE", help="the texture applies inside this mesh (OBJ, OFF, STL, PLY)")
+    r.add_argument("--invert-clip", action="store_true", help="apply the texture on the other side instead")
+    r.add_argument("--other-preset", metavar="NAME",
+                   help="texture on the other side of the clip surface (default: the bare soft object)")
+    r.add_argument("--blend", type=float, metavar="WIDTH",
+                   help="blend the two sides over this width (world units; 0: a hard clip)")
+    r.add_argument("--frames", type=int, nargs=2, metavar=("START", "END"),
+                   help="render frames START..END to OUT_0001.png, ... (numbered by frame)")
+    r.add_argument("--animate", action="append", default=[], metavar="PARAM=FROM:TO",
+                   help="animate a number linearly over --frames, e.g. frequency=1:4 (a preset parameter), "
+                        "r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as camera.position.0=4:6; "
+                        "repeatable")
     r.add_argument("--out", required=True, help="output PNG (written to a temporary name, then renamed)")
     return p
+
+
+_CLIP_ARITY = {"plane": 4, "sphere": 4, "box": 6}
+
+
+def _parse_clip(text):
+    kind, _, nums = text.partition(":")
+    if kind not in _CLIP_ARITY:
+        raise ValueError(f"--clip must start with plane:, sphere: or box:, got {text!r}")
+    try:
+        v = [float(x) for x in nums.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != _CLIP_ARITY[kind]:
+        raise ValueError(f"--clip {kind}: needs {_CLIP_ARITY[kind]} comma-separated numbers, got {nums!r}")
+    if kind == "plane":
+        return {"type": "plane", "normal": v[:3], "offset": v[3]}
+    if kind == "sphere":
+        return {"type": "sphere", "center": v[:3], "radius": v[3]}
+    return {"type": "box", "min": v[:3], "max": v[3:]}
+
+
+_TOP_LEVEL = ("r_inner", "r_outer", "seed")
+
+
+def _track(text, start, end):
+    """--animate PARAM=FROM:TO -> a linear animation track over [start, end]."""
+    name, eq, rng = text.partition("=")
+    lo, colon, hi = rng.partition(":")
+    try:
+        a, b = float(lo), float(hi)
+    except ValueError:
+        a = b = None
+    if not (name and eq and colon) or a is None:
+        raise ValueError(f"--animate must look like PARAM=FROM:TO (e.g. frequency=1:4), got {text!r}")
+    if "." in name:
+        path = name
+    elif name in _TOP_LEVEL:
+        path = name
+    elif name == "blend":
+        path = "layers.0.blend"
+    else:
+        path = f"texture.{name}"
+    return {"path": path, "keys": [[start, a], [end, b]] if end > start else [[start, b]],
+            "interpolation": "linear"}
+
+
+def _frame_path(out, frame):
+    stem = out[:-4] if out.lower().endswith(".png") else out
+    return f"{stem}_{frame:04d}.png"
 
 
 def _preset_names():
@@ -66,14 +131,46 @@ def _render(args):
         scene.setdefault("march", {})["step"] = args.step
     if args.no_skip:
         scene.setdefault("march", {})["skip"] = False
+    if args.clip and args.clip_mesh:
+        raise ValueError("give one of --clip and --clip-mesh, not both")
+    clip = _parse_clip(args.clip) if args.clip else {"type": "mesh", "path": args.clip_mesh} if args.clip_mesh else None
+    if clip is None and (args.other_preset or args.blend is not None or args.invert_clip):
+        raise ValueError("--other-preset, --blend and --invert-clip need a --clip or --clip-mesh surface")
+    if clip is not None:
+        # The main texture stays "texture" (so --animate frequency=... addresses it); the other
+        # side is a layer over it, on the inverted side of the surface.
+        clip["invert"] = not args.invert_clip
+        other = {"preset": args.other_preset} if args.other_preset else {"chain": []}
+        scene["layers"] = [{"texture": other, "clip": clip, "blend": 0.0 if args.blend is None else args.blend}]
+    if args.animate and not args.frames:
+        raise ValueError("--animate needs --frames START END")
+    if args.frames:
+        start, end = args.frames
+        anim = scene.setdefault("animation", {})
+        anim["frames"] = [start, end]
+        anim["tracks"] = list(anim.get("tracks", [])) + [_track(a, start, end) for a in args.animate]
     if not args.out.lower().endswith(".png"):
         raise ValueError(f"--out must name a .png file, got {args.out}")
     t = time.perf_counter()
-    img, info = render(scene)
-    write_png(args.out, img)
-    print(f"wrote {args.out}  {img.shape[1]}x{img.shape[0]}  in {time.perf_counter() - t:.2f} s "
+    if not scene.get("animation"):
+        img, info = render(scene)
+        write_png(args.out, img)
+        _report(args.out, img, info, t)
+        return
+    from .control import frames
+    from .scene import render_frames
+    todo = frames(scene)
+    for frame, img, info in render_frames(scene, frames=todo):
+        path = _frame_path(args.out, frame)
+        write_png(path, img)
+        _report(path, img, info, t)
+        t = time.perf_counter()
+
+
+def _report(path, img, info, t):
+    print(f"wrote {path}  {img.shape[1]}x{img.shape[0]}  in {time.perf_counter() - t:.2f} s "
           f"(field {info['field_seconds']:.2f} s, march {info['march_seconds']:.2f} s, "
-          f"{info['samples']} samples, {info['skipped']} skipped)")
+          f"{info['samples']} samples, {info['skipped']} skipped)", flush=True)
 
 
 def _field(args):

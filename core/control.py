@@ -138,7 +138,7 @@ def blend_weight(s, width):
     if width == 0:
         return (s >= 0).astype(np.float64)
     t = np.clip(s / width + 0.5, 0.0, 1.0)
-    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+    return np.minimum(t * t * t * (t * (6.0 * t - 15.0) + 10.0), 1.0)  # rounding may pass 1 near t = 1
 
 
 def layered_sampler(base, sigma_base, layers):
@@ -215,12 +215,7 @@ def _parent(scene, path):
 
 def validate_animation(anim, scene):
     """Check an animation dict against its scene; returns (start, end)."""
-    if not isinstance(anim, dict):
-        raise ValueError("animation must be a dict with 'frames' and 'tracks'")
-    fr = anim.get("frames", [1, 1])
-    if not (isinstance(fr, (list, tuple)) and len(fr) == 2 and all(isinstance(x, int) for x in fr)
-            and 0 <= fr[0] <= fr[1]):
-        raise ValueError(f"animation.frames must be [start, end], whole numbers 0 <= start <= end, got {fr!r}")
+    start, end = frame_range(anim)
     tracks = anim.get("tracks", [])
     if not isinstance(tracks, list):
         raise ValueError("animation.tracks must be a list")
@@ -244,6 +239,17 @@ def validate_animation(anim, scene):
         old = node.get(last) if isinstance(node, dict) else node[last]
         if old is not None and (isinstance(old, bool) or not isinstance(old, (int, float))):
             raise ValueError(f"{where}: {tr['path']!r} holds {old!r}, not a number")
+    return start, end
+
+
+def frame_range(anim):
+    """(start, end) of an animation dict, checked."""
+    if not isinstance(anim, dict):
+        raise ValueError("animation must be a dict with 'frames' and 'tracks'")
+    fr = anim.get("frames", [1, 1])
+    if not (isinstance(fr, (list, tuple)) and len(fr) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in fr) and 0 <= fr[0] <= fr[1]):
+        raise ValueError(f"animation.frames must be [start, end], whole numbers 0 <= start <= end, got {fr!r}")
     return fr[0], fr[1]
 
 
@@ -302,5 +308,5 @@ def frames(scene):
     anim = scene.get("animation")
     if not anim:
         return [1]
-    start, end = validate_animation(anim, {k: v for k, v in scene.items() if k != "animation"})
+    start, end = frame_range(anim)
     return list(range(start, end + 1))

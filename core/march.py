@@ -67,13 +67,15 @@ def ray_box(origins, dirs, lo, hi):
 
 
 def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, epsilon=1e-3,
-          sigma=1.0, max_steps=100_000):
+          sigma=1.0, max_steps=100_000, progress=None):
     """Front-to-back ray marching of ``sample`` along each ray.
 
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
     (already shaded) colour of that sample. ``sigma`` is the opacity per unit length at
     D = 1; a sampler may instead return a third array, the extinction per unit length of
-    each sample (blended textures of different opacity, ``core.control``). Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
+    each sample (blended textures of different opacity, ``core.control``).
+    ``progress(fraction of rays finished)`` is called every step (it may raise to stop).
+    Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
     """
     n = origins.shape[0]
     rgb = np.zeros((n, 3))
@@ -84,8 +86,11 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     k = np.zeros(n)  # sample index along each ray
     stats = {"samples": 0, "skipped": 0, "steps": 0}
     lim = 1.0 - epsilon
+    total = max(live.size, 1)
     while live.size and stats["steps"] < max_steps:
         stats["steps"] += 1
+        if progress is not None:
+            progress(1.0 - live.size / total)
         t = t_near[live] + (k[live] + j[live]) * step
         inside = t < t_far[live]
         live = live[inside]

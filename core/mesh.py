@@ -485,7 +485,7 @@ def mesh_grid(vertices, voxel_size, band, bounds=None, shape=None):
 
 
 def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=None, shape=None,
-                        max_bytes=4 << 30):
+                        max_bytes=4 << 30, far="band"):
     """Signed distance field of a triangle mesh (or several, concatenated), exact in a band.
 
     Parameters
@@ -500,12 +500,22 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     signed : negative inside (winding-number sign, see the module notes); False gives the
         unsigned distance, for open sheets where inside has no meaning.
     max_bytes : refuse grids whose working memory (about 16 bytes per voxel) would exceed it.
+    far : what voxels beyond the band hold: "band" (+-band) or "edt", the tighter lower
+        bound band + e - |h|, e the Euclidean distance to the nearest voxel within the band
+        and |h| the cell diagonal (one exact transform over the grid). Proof: the nearest
+        point z of {d <= band} to x is at d(x) - band, and a band voxel lies within |h| of
+        z (the voxel nearest the point |h|/2 further in), so e <= d(x) - band + |h|.
+        A renderer needs exact values only where the soft region is and a lower bound
+        elsewhere (for sphere tracing), so a narrow band with "edt" serves it at a fraction
+        of the cost of a band as wide as the grid.
 
     Returns
     -------
-    Grid of float32 world distances: exact where |d| <= band; elsewhere +-band, a lower
-    bound of the magnitude with the sign of the nearest band voxel.
+    Grid of float32 world distances: exact where |d| <= band; elsewhere a lower bound of
+    the magnitude (see ``far``) with the sign of the nearest band voxel.
     """
+    if far not in ("band", "edt"):
+        raise ValueError(f"far must be 'band' or 'edt', got {far!r}")
     v, f = check_mesh(vertices, faces)
     band = float(band)
     if not np.isfinite(band) or band <= 0:
@@ -533,6 +543,13 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     out = np.full(nvox, np.float32(band))
     dist = np.sqrt(d2)
     out[flat] = dist
+    if far == "edt" and not hit.all():
+        from .distance.exact import edt
+        near = np.zeros(nvox, dtype=bool)
+        near[flat[dist <= band]] = True
+        e = edt(near.reshape(shp), grid.spacing).ravel()
+        miss = ~hit
+        out[miss] = np.maximum(np.float32(band), band + e[miss] - float(np.linalg.norm(grid.spacing)))
     if signed:
         fn, en, vn = _pseudonormals(v, f, tri)
         N = np.where((region == 0)[:, None], fn[t], 0.0)

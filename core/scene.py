@@ -5,6 +5,8 @@
                 {"type": "mesh", "path": "pawn.obj"}                # OBJ, OFF, STL (PLY via trimesh)
                 {"type": "mesh", "vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}
                 {"type": "volume", "path": "head.nhdr", "threshold": 150.5, "isotropic": false},
+                {"type": "volume", "path": "head.raw", "threshold": 0.5,
+                 "raw": {"shape": [z, y, x], "dtype": "uint8", "spacing": [dz, dy, dx]}},
       "field": {"resolution": 96} | {"voxel_size": 0.02},        # voxels along the longest side
       "r_inner": 0.0, "r_outer": 0.15,                            # world units (default: from size)
       "texture": {"preset": "fire", "frequency": 3.0, ...} | {"chain": [...], "colour": {...}},
@@ -12,7 +14,8 @@
       "layers": [{"texture": {...}, "clip": {"type": "plane", "normal": [0, 0, 1], "offset": 0,
                   "invert": false}, "blend": 0.1}],            # over "texture", in order (core.control)
       "camera": {"type": "perspective", "position": [...], "target": [...], "up": [0, 0, 1], "fov": 40},
-      "light": {"direction": [-0.4, -0.6, 0.7], "ambient": 0.25},
+      "light": {"direction": [-0.4, -0.6, 0.7], "ambient": 0.25, "normals": "density"},
+                 # normals: "density" (-grad D, 3 more evaluations per lit sample) or "field"
       "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},   # null: transparent
       "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001},     # step: world units
       "seed": 0,
@@ -157,6 +160,17 @@ def validate(scene, frame=None):
                 raise ValueError(f"camera.{key} must be 3 finite numbers (x, y, z), got {v!r}")
         if not 0 < float(cam.get("fov", 40.0)) < 180:
             raise ValueError(f"camera.fov must lie in (0, 180) degrees, got {cam.get('fov')}")
+    light = s.get("light")
+    if light is not None:
+        if not isinstance(light, dict):
+            raise ValueError("light must be an object (direction, ambient, rgb, normals)")
+        if light.get("normals", "density") not in ("density", "field"):
+            raise ValueError(f"light.normals must be 'density' or 'field', got {light.get('normals')!r}")
+        d = np.asarray(light.get("direction", (-0.4, -0.6, 0.7)), dtype=np.float64)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+            raise ValueError(f"light.direction must be 3 finite numbers, not all 0, got {light.get('direction')!r}")
+        if not 0 <= float(light.get("ambient", 0.25)) <= 1:
+            raise ValueError(f"light.ambient must lie in [0, 1], got {light.get('ambient')}")
     s["texture_resolved"] = resolve_texture(s["texture"])
     s["layers_resolved"] = _validate_layers(s.get("layers", []))
     return s
@@ -240,7 +254,7 @@ def _load_source(src):
     elif src["type"] == "mesh":
         kind, data = "mesh", _mesh_arrays(src, "source")
     else:
-        g = io.read_volume(src["path"])
+        g = io.read_volume(src["path"], **(src.get("raw") or {}))
         if src.get("isotropic"):
             g = Grid(g.values, (1.0, 1.0, 1.0), g.origin)
         kind, data = "volume", g
@@ -284,16 +298,20 @@ def _textures(s, size):
 
 
 def _reach(s, size):
+    """(reach of the texture, reach the camera frames, distance up to which it reads d exactly)."""
     r_inner, r_outer = _radii(s, size)
-    amax = max(displacement_bound(t) for t in _textures(s, size))
-    return r_outer + amax, r_outer + 0.5 * amax
+    texs = _textures(s, size)
+    amax = max(displacement_bound(t) for t in texs)
+    fur = max([float(st["length"]) + float(st["radius"]) for t in texs for st in t.get("chain", [])
+               if st["op"] == "fur"], default=0.0)
+    return r_outer + amax, r_outer + 0.5 * amax, max(r_outer, fur)
 
 
 def build_field(s, cache=None, reach=None):
     """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
 
-    ``reach``: (band reach, framing reach) to build for instead of the scene's own, e.g. the
-    largest over an animation. Reuse the result as ``render(scene, field=...)``.
+    ``reach``: (band reach, framing reach, exact reach) to build for instead of the scene's
+    own (``_reach``), e.g. the largest over an animation. Reuse the result as ``render(scene, field=...)``.
     """
     from .distance import distance_field
     from .mesh import mesh_distance_field
@@ -301,16 +319,22 @@ def build_field(s, cache=None, reach=None):
     skey = _fingerprint(s["source"])
     kind, data, lo, hi = cache.get(("source", skey), lambda: _load_source(s["source"]))
     size = float((hi - lo).max())
-    reach, frame_reach = reach if reach is not None else _reach(s, size)
+    reach, frame_reach, r_exact = reach if reach is not None else _reach(s, size)
     f = s["field"]
     if kind == "volume":
         h = float(data.spacing.min())  # a volume brings its own voxels
     else:
         h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * reach) / int(f.get("resolution", 96))
-    # A few voxels beyond the reach, so empty-space skipping has room to see (see render).
+    # The grid reaches a few voxels beyond the reach, so empty-space skipping has room to see
+    # (see render). Mesh distances are exact only where the soft object reads them (r_outer,
+    # or a fur filament's extent, plus the cells trilinear lookups and normals touch); beyond,
+    # a lower bound serves skipping.
     band = reach + 8 * h
     if kind == "mesh":
-        grid = cache.get(("field", skey, h, band), lambda: mesh_distance_field(data[0], data[1], h, band))
+        exact = max(r_exact, 0.0) + 3 * float(np.sqrt(3.0)) * h
+        pad = np.full(3, band)
+        grid = cache.get(("field", skey, h, band, exact), lambda: mesh_distance_field(
+            data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt"))
     else:
         grid = cache.get(("field", skey, band),
                          lambda: distance_field(data, s["source"]["threshold"], band=band))
@@ -325,7 +349,7 @@ def _scene_reach(scene, s, field_size):
     if not scene.get("animation"):
         return _reach(s, field_size)
     out = [_reach(validate(scene, fr), field_size) for fr in control.frames(scene)]
-    return max(r[0] for r in out), max(r[1] for r in out)
+    return tuple(max(r[i] for r in out) for i in range(3))
 
 
 def _to_world(tex, size):
@@ -407,15 +431,27 @@ def _clip_weight(layer, fld, cache, what):
     return weight
 
 
-def render(scene, field=None, frame=None, cache=None):
-    """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
+class Cancelled(Exception):
+    """Raised by a progress callback to stop a render or bake; nothing is returned or written."""
 
-    ``field``: an optional ``build_field`` result to reuse (same source and field settings,
-    built for at least this scene's reach); ``cache``: a ``FieldCache`` shared between calls,
-    so fields are built once per source, voxel size and band.
-    """
+
+@dataclass
+class _Medium:
+    """What render and bake share for one frame: the field, the sampler, the skip bound."""
+    s: dict
+    field: Field
+    sample: object
+    skip: object
+    sigma: float
+    step: float
+    r_inner: float
+    r_outer: float
+    amax: float
+    t_field: float
+
+
+def _medium(scene, frame, field, cache, light=None):
     s = validate(scene, frame)
-    cache = cache if cache is not None else FieldCache(capacity=4)
     t0 = time.perf_counter()
     if field is None:
         kind, data, lo, hi = cache.get(("source", _fingerprint(s["source"])), lambda: _load_source(s["source"]))
@@ -430,14 +466,8 @@ def render(scene, field=None, frame=None, cache=None):
                          f"{r_outer + amax:.4g} (r_outer + displacement): build it for this scene")
     h = float(grid.spacing.min())
     m = s["march"]
-    tex = texs[0]
     # Default step: the texture's own (in voxels; fine detail such as fur asks for less), else one voxel.
     step = float(m["step"]) if m.get("step") is not None else min(float(t.get("step", 1.0)) for t in texs) * h
-    lo, hi = grid.bounds()
-    cam = s.get("camera") or _auto_camera(*field.view)
-    W, H = s["image"]["width"], s["image"]["height"]
-    org, dirs = camera_rays(cam, W, H)
-    tn, tf = ray_box(org, dirs, lo, hi)
 
     def distance(p):
         return grid.sample(p)
@@ -453,19 +483,20 @@ def render(scene, field=None, frame=None, cache=None):
         return g
 
     seed = int(s.get("seed", 0))
-    light = s.get("light")
+    light = light if light is not None else s.get("light")
+    normal_step = 0.5 * h if (light or {}).get("normals", "density") == "density" else None
 
     def sampler(t):
-        return make_sampler(t, distance, gradient, r_inner, r_outer, light, seed)
+        return make_sampler(t, distance, gradient, r_inner, r_outer, light, seed, normal_step)
 
     def sigma(t):
         return float(t.get("opacity", 8.0)) / (r_outer - r_inner)
 
-    sample = sampler(tex)
+    sample = sampler(texs[0])
     if s.get("layers"):
         layers = [(_clip_weight(layer, field, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
-        sample = control.layered_sampler(sample, sigma(tex), layers)
+        sample = control.layered_sampler(sample, sigma(texs[0]), layers)
     # Skipping (Hart 1996). D(p) > 0 needs the trilinear field below r_outer at q = p + b for
     # an offset b in the textures' displacement box B, so at a grid corner c of q's cell,
     # which is exact there; d is 1-Lipschitz, so for |x - p| <= t some point of p + B
@@ -475,21 +506,39 @@ def render(scene, field=None, frame=None, cache=None):
     # d(y) >= G - |h| (|h| the cell diagonal), at all corners of p's cell and hence at their
     # trilinear mean. Jumping t <= G(p) - |h| - r_outer is therefore safe.
     boxes = [displacement_box(t) for t in texs]
-    blo = np.min([b[0] for b in boxes], axis=0)
-    bhi = np.max([b[1] for b in boxes], axis=0)
-    key = (tuple(blo), tuple(bhi))
-    if m.get("skip", True) and key not in field.memo:
-        field.memo[key] = swept_minimum(grid, blo, bhi)
+    key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
     slack = float(np.linalg.norm(grid.spacing))
 
     def skip(p):
+        if key not in field.memo:
+            field.memo[key] = swept_minimum(grid, key[0], key[1])
         d = field.memo[key].sample(p)
         return np.where(np.isnan(d), 0.0, d - r_outer - slack)
 
-    jit = _jitter(W * H, seed) if m.get("jitter", True) else None
+    return _Medium(s, field, sample, skip, sigma(texs[0]), step, r_inner, r_outer, amax, t_field)
+
+
+def render(scene, field=None, frame=None, cache=None, progress=None):
+    """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
+
+    ``field``: an optional ``build_field`` result to reuse (same source and field settings,
+    built for at least this scene's reach); ``cache``: a ``FieldCache`` shared between calls,
+    so fields are built once per source, voxel size and band; ``progress(fraction)`` is
+    called as rays finish and may raise ``Cancelled``.
+    """
+    cache = cache if cache is not None else FieldCache(capacity=4)
+    md = _medium(scene, frame, field, cache)
+    s, grid = md.s, md.field.grid
+    m = s["march"]
+    lo, hi = grid.bounds()
+    cam = s.get("camera") or _auto_camera(*md.field.view)
+    W, H = s["image"]["width"], s["image"]["height"]
+    org, dirs = camera_rays(cam, W, H)
+    tn, tf = ray_box(org, dirs, lo, hi)
+    jit = _jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
     t1 = time.perf_counter()
-    rgba, stats = march(org, dirs, tn, tf, sample, step, skip if m.get("skip", True) else None, jit,
-                        float(m.get("epsilon", 1e-3)), sigma(tex))
+    rgba, stats = march(org, dirs, tn, tf, md.sample, md.step, md.skip if m.get("skip", True) else None, jit,
+                        float(m.get("epsilon", 1e-3)), md.sigma, progress=progress)
     t_march = time.perf_counter() - t1
     img = rgba.reshape(H, W, 4)
     bg = s["image"].get("background")
@@ -500,14 +549,50 @@ def render(scene, field=None, frame=None, cache=None):
     else:  # straight alpha for files
         a = img[..., 3:4]
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
-    info = {"field_seconds": t_field, "march_seconds": t_march, "samples": stats["samples"],
-            "skipped": stats["skipped"], "steps": stats["steps"], "grid": grid.shape, "voxel_size": h,
-            "step": step, "r_inner": r_inner, "r_outer": r_outer, "max_displacement": amax,
-            "camera": cam}
+    info = {"field_seconds": md.t_field, "march_seconds": t_march, "samples": stats["samples"],
+            "skipped": stats["skipped"], "steps": stats["steps"], "grid": grid.shape,
+            "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
+            "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
     return img.astype(np.float32), info
 
 
-def render_frames(scene, cache=None, frames=None):
+def bake(scene, field=None, frame=None, cache=None, progress=None, chunk=1 << 18):
+    """The hypertexture as a volume on the field's voxels, for a volume renderer (OpenVDB).
+
+    Returns (density, colour, info): ``density`` a Grid of float32 extinction per world unit
+    (sigma * D, so a volume shader of density 1 gives the optical depth ``render`` uses),
+    ``colour`` a float32 (nz, ny, nx, 3) array: the emission of emissive (ramp) textures,
+    else the unlit albedo (the volume renderer does the lighting). Voxels the skip bound
+    proves empty are set to 0 without evaluating the texture.
+    """
+    cache = cache if cache is not None else FieldCache(capacity=4)
+    light = {**(validate(scene, frame).get("light") or {}), "ambient": 1.0, "normals": "field"}
+    md = _medium(scene, frame, field, cache, light=light)
+    grid = md.field.grid
+    t1 = time.perf_counter()
+    n = int(np.prod(grid.shape))
+    ext = np.zeros(n, np.float32)
+    rgb = np.zeros((n, 3), np.float32)
+    idx = np.stack(np.unravel_index(np.arange(n), grid.shape), axis=1)
+    pts = grid.index_to_world(idx.astype(np.float64))
+    live = np.flatnonzero(md.skip(pts) <= 0)
+    del idx
+    for k in range(0, len(live), chunk):
+        if progress is not None:
+            progress(k / max(len(live), 1))
+        sel = live[k:k + chunk]
+        out = md.sample(pts[sel])
+        ext[sel] = out[2] if len(out) > 2 else md.sigma * out[0]
+        rgb[sel] = out[1]
+    if progress is not None:
+        progress(1.0)
+    density = Grid(ext.reshape(grid.shape), grid.spacing, grid.origin)
+    info = {"field_seconds": md.t_field, "bake_seconds": time.perf_counter() - t1, "voxels": n,
+            "evaluated": int(len(live)), "grid": grid.shape, "voxel_size": float(grid.spacing.min())}
+    return density, rgb.reshape(grid.shape + (3,)), info
+
+
+def render_frames(scene, cache=None, frames=None, progress=None):
     """Render an animated scene frame by frame: yields (frame, rgba, info).
 
     Every frame renders exactly as ``render(scene, frame=N)`` alone would; the distance
@@ -515,5 +600,5 @@ def render_frames(scene, cache=None, frames=None):
     """
     cache = cache if cache is not None else FieldCache(capacity=4)
     for fr in (frames if frames is not None else control.frames(scene)):
-        img, info = render(scene, frame=fr, cache=cache)
+        img, info = render(scene, frame=fr, cache=cache, progress=progress)
         yield fr, img, info

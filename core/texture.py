@@ -202,11 +202,16 @@ def _ramp(stops, D):
     return np.stack([np.interp(D, s[:, 0], s[:, 1 + i]) for i in range(3)], axis=1)
 
 
-def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
+def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None):
     """The sample function for ``march``: p -> (density, shaded rgb).
 
     ``distance(points)`` gives the object's signed distance (NaN outside its grid);
-    ``gradient(points)`` its gradient (for normals).
+    ``gradient(points)`` its gradient. Lit colour models shade with the normal -grad D of
+    the density itself (forward differences of step ``normal_step``, three more density
+    evaluations per sample), so displaced, banded or furred surfaces light as they look;
+    with ``normal_step=None``, or where D is flat (a plateau), the distance field's gradient
+    at the displaced point stands in, and where that vanishes too the sample gets ambient
+    light only (never NaN).
     """
     from .soft import soft_object
     chain = tex.get("chain", [])
@@ -218,7 +223,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
     fur_length = max([float(st.get("length", 0.1)) for st in chain if st["op"] == "fur"], default=0.0)
     lrgb = np.asarray(light.get("rgb", (1.0, 1.0, 1.0)), dtype=np.float64)
 
-    def sample(p):
+    def density(p):
         q = p
         for i, st in enumerate(chain):
             if st["op"] == "warp":
@@ -237,6 +242,23 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
                 s = np.sin(2 * np.pi * (float(st.get("frequency", 1.0)) * p[:, _AXES[st.get("axis", "z")]]
                                         + float(st.get("phase", 0.0))))
                 D = D * (1.0 - float(st.get("depth", 0.5)) * (1.0 - s) / 2.0)
+        return D, q
+
+    def normals(p, q, D):
+        g = np.zeros_like(p)
+        if normal_step is not None:
+            e = float(normal_step)
+            shifted = np.concatenate([p + e * np.eye(3)[i] for i in range(3)])
+            Ds = density(shifted)[0].reshape(3, len(p))
+            g = -((Ds - D) / e).T  # the outward normal points down the density
+        flat = np.linalg.norm(g, axis=1) <= 1e-12
+        if flat.any():
+            g[flat] = gradient(q[flat])
+        nrm = np.linalg.norm(g, axis=1, keepdims=True)
+        return np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
+
+    def sample(p):
+        D, q = density(p)
         model = col.get("model")
         if model == "ramp":
             rgb = _ramp(col["stops"], D) * float(col.get("emission", 1.0))
@@ -246,10 +268,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0):
                 base = np.asarray(col["rgbs"], dtype=np.float64)[np.minimum(idx, len(col["rgbs"]) - 1)]
             else:
                 base = np.broadcast_to(np.asarray(col.get("rgb", (0.8, 0.8, 0.8)), dtype=np.float64), p.shape)
-            g = gradient(q)
-            nrm = np.linalg.norm(g, axis=1, keepdims=True)
-            nrm = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
-            lam = np.clip(nrm @ ldir, 0.0, 1.0)
+            lam = np.clip(normals(p, q, D) @ ldir, 0.0, 1.0)
             rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
             if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
                 rgb = rgb * (0.25 + 0.75 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]

@@ -76,6 +76,28 @@ def test_sphere_is_exact_in_the_band_and_signed_everywhere():
     assert np.all(np.abs(d[~inband]) <= np.abs(r[~inband] - 0.8) + 0.02)  # a lower bound
 
 
+def test_far_field_from_the_band_is_a_tight_lower_bound():
+    v, f = box_mesh((1.0, 0.6, 0.8), centre=(0.1, -0.2, 0.3))
+    h, band = 0.04, 0.1
+    lo, hi = v.min(axis=0) - 0.6, v.max(axis=0) + 0.6
+    wide = mesh_distance_field(v, f, h, 1.0, bounds=(lo, hi))  # exact everywhere in this grid
+    narrow = mesh_distance_field(v, f, h, band, bounds=(lo, hi), far="edt")
+    plain = mesh_distance_field(v, f, h, band, bounds=(lo, hi))
+    exact, d = wide.values, narrow.values
+    inband = np.abs(exact) <= band
+    np.testing.assert_allclose(d[inband], exact[inband], rtol=0, atol=1e-6)  # the same up to ties on the surface
+    off = np.abs(exact) > 1e-6
+    assert np.array_equal(np.sign(d[off]), np.sign(exact[off]))
+    out = ~inband
+    assert np.all(np.abs(d[out]) <= np.abs(exact[out]) + 1e-6)  # never above the true distance
+    assert np.all(np.abs(d[out]) >= band)
+    gap = np.abs(exact[out]) - np.abs(d[out])
+    assert gap.max() <= np.sqrt(3) * h + 1e-6  # within a cell diagonal of the truth
+    assert np.abs(plain.values[out]).max() == np.float32(band)  # the default keeps +-band
+    with pytest.raises(ValueError, match="far must be"):
+        mesh_distance_field(v, f, h, band, far="nearest")
+
+
 def test_box_edges_and_corners_are_exact():
     v, f = box_mesh((1.0, 0.6, 0.8), centre=(0.1, -0.2, 0.3))
     g = mesh_distance_field(v, f, 0.04, 0.3)
