@@ -18,6 +18,7 @@
                  # normals: "density" (-grad D, 3 more evaluations per lit sample) or "field"
       "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},   # null: transparent
       "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001},     # step: world units
+                 # (or "step_voxels"; default: the texture's own, about one voxel)
       "seed": 0,
       "animation": {"frames": [1, 24], "tracks": [{"path": "texture.frequency",
                     "keys": [[1, 1.0], [24, 4.0]], "interpolation": "linear"}]}
@@ -146,6 +147,8 @@ def validate(scene, frame=None):
     m = s["march"]
     if m.get("step") is not None and not float(m["step"]) > 0:
         raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
+    if m.get("step_voxels") is not None and not 0.01 <= float(m["step_voxels"]) <= 100:
+        raise ValueError(f"march.step_voxels must lie in [0.01, 100] (voxels), got {m['step_voxels']}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
     cam = s.get("camera")
@@ -467,7 +470,12 @@ def _medium(scene, frame, field, cache, light=None):
     h = float(grid.spacing.min())
     m = s["march"]
     # Default step: the texture's own (in voxels; fine detail such as fur asks for less), else one voxel.
-    step = float(m["step"]) if m.get("step") is not None else min(float(t.get("step", 1.0)) for t in texs) * h
+    if m.get("step") is not None:
+        step = float(m["step"])
+    elif m.get("step_voxels") is not None:
+        step = float(m["step_voxels"]) * h
+    else:
+        step = min(float(t.get("step", 1.0)) for t in texs) * h
 
     def distance(p):
         return grid.sample(p)

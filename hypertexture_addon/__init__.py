@@ -1,8 +1,13 @@
 """Blender layer of Hypertexture: gathers bpy data into arrays, calls core, makes datablocks.
 
-Each UI module lists its classes in ``CLASSES``; ``register`` walks them in order.
+Modules: ``props`` (the settings at ``Scene.hypertexture``), ``bridge`` (bpy data and
+settings -> core's scene dict), ``ops`` (operators), ``output`` (images, VDB, Volume
+objects), ``panel`` (sidebar panel, user presets). Each UI module lists its classes in
+``CLASSES``; ``register`` walks them in order and ``unregister`` in reverse.
 """
-MODULES = ()
+from . import ops, panel, props
+
+MODULES = (props, ops, panel)
 
 
 def register():
@@ -10,10 +15,12 @@ def register():
     for mod in MODULES:
         for cls in mod.CLASSES:
             bpy.utils.register_class(cls)
+    props.register()
 
 
 def unregister():
     import bpy
+    props.unregister()
     for mod in reversed(MODULES):
         for cls in reversed(mod.CLASSES):
             bpy.utils.unregister_class(cls)

@@ -1,0 +1,161 @@
+"""From Blender data to core's scene description (plain dicts and NumPy arrays).
+
+``scene_dict(context)`` is the one place the properties map onto core: the operators
+render what it returns through ``core.scene``, exactly as the command line would.
+"""
+import math
+
+import bpy
+import numpy as np
+from mathutils import Vector
+
+from ..core import presets as _presets
+from ..core.mesh import combine
+from ..core.scene import FieldCache
+
+# Fields are keyed by what they depend on (mesh data in world space, voxel size, band), so
+# texture edits and animation frames reuse them across operator calls.
+CACHE = FieldCache(capacity=6)
+
+
+def mesh_arrays(obj, depsgraph):
+    """World-space (vertices (n, 3) float64, triangles (m, 3) int64) of an evaluated mesh object."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        me.calc_loop_triangles()
+        v = np.empty(len(me.vertices) * 3, np.float32)
+        me.vertices.foreach_get("co", v)
+        f = np.empty(len(me.loop_triangles) * 3, np.int32)
+        me.loop_triangles.foreach_get("vertices", f)
+        m = np.array(ev.matrix_world, dtype=np.float64)
+    finally:
+        ev.to_mesh_clear()
+    v = v.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+    return v, f.reshape(-1, 3).astype(np.int64)
+
+
+def selected_meshes(context, exclude=()):
+    """The selected mesh objects' triangles, combined (a union), with clear errors."""
+    objs = [o for o in context.selected_objects if o not in exclude]
+    if not objs:
+        raise ValueError("No mesh selected: select one or more mesh objects (or use a volume file as the source)")
+    bad = [o for o in objs if o.type != "MESH"]
+    if bad:
+        raise ValueError(f"'{bad[0].name}' is a {bad[0].type.lower()}, not a mesh: select mesh objects only")
+    dg = context.evaluated_depsgraph_get()
+    parts = []
+    for o in objs:
+        v, f = mesh_arrays(o, dg)
+        if len(f) == 0:
+            raise ValueError(f"'{o.name}' has no faces: hypertexture needs a surface")
+        parts.append((v, f))
+    return combine(parts) if len(parts) > 1 else parts[0]
+
+
+def _source(context, ht):
+    if ht.source == "VOLUME":
+        path = bpy.path.abspath(ht.volume_path)
+        if not ht.volume_path:
+            raise ValueError("Volume source: set the volume file (NRRD, or raw with its shape)")
+        src = {"type": "volume", "path": path, "threshold": float(ht.threshold)}
+        if not path.lower().endswith((".nrrd", ".nhdr")):
+            if min(ht.raw_shape) < 1:
+                raise ValueError("A raw volume needs its shape (z, y, x): set Raw Shape, or use an NRRD file")
+            src["raw"] = {"shape": list(ht.raw_shape), "dtype": ht.raw_dtype, "spacing": list(ht.raw_spacing)}
+        return src
+    exclude = (ht.clip_object,) if ht.clip_object is not None else ()
+    v, f = selected_meshes(context, exclude)
+    return {"type": "mesh", "vertices": v, "faces": f}
+
+
+def texture(name, ht):
+    """A preset with the overrides that differ from its own values."""
+    tex = {"preset": name}
+    for key, value in _presets.parameters(name).items():
+        mine = float(getattr(ht, key))
+        if not math.isclose(mine, value, rel_tol=1e-6, abs_tol=1e-9):
+            tex[key] = mine
+    return tex
+
+
+def clip_surface(obj, shape, context):
+    """A clip object as a core clip surface (world space)."""
+    m = obj.matrix_world
+    if shape == "PLANE":
+        # Normals map by the inverse transpose (so scaled planes keep their orientation).
+        n = np.array(m.to_3x3().inverted_safe().transposed() @ Vector((0.0, 0.0, 1.0)), dtype=np.float64)
+        if not np.linalg.norm(n) > 0:
+            raise ValueError(f"Clip object '{obj.name}' is scaled flat: its plane has no normal")
+        n /= np.linalg.norm(n)
+        p = np.array(m.translation, dtype=np.float64)
+        return {"type": "plane", "normal": n.tolist(), "offset": float(-n @ p)}
+    if shape == "SPHERE":
+        if obj.type == "EMPTY":
+            r = obj.empty_display_size * max(abs(s) for s in m.to_scale())
+        else:
+            r = max(obj.dimensions) / 2
+        if not r > 0:
+            raise ValueError(f"Clip object '{obj.name}' has no size for a sphere")
+        return {"type": "sphere", "center": list(m.translation), "radius": float(r)}
+    if shape == "BOX":
+        if obj.type == "EMPTY":
+            s = obj.empty_display_size
+            corners = [(x, y, z) for x in (-s, s) for y in (-s, s) for z in (-s, s)]
+        else:
+            corners = [tuple(c) for c in obj.bound_box]
+        w = np.array([list(m @ Vector(c)) for c in corners])
+        return {"type": "box", "min": w.min(axis=0).tolist(), "max": w.max(axis=0).tolist()}
+    if obj.type != "MESH":
+        raise ValueError(f"Clip object '{obj.name}' is a {obj.type.lower()}: a Mesh clip needs a mesh object")
+    v, f = mesh_arrays(obj, context.evaluated_depsgraph_get())
+    if len(f) == 0:
+        raise ValueError(f"Clip object '{obj.name}' has no faces")
+    return {"type": "mesh", "vertices": v, "faces": f}
+
+
+def camera_dict(cam_obj, width, height):
+    """A Blender camera as core's camera (fov is vertical, as in core.march)."""
+    m = cam_obj.matrix_world
+    pos = np.array(m.translation, dtype=np.float64)
+    fwd = -np.array(m.col[2][:3], dtype=np.float64)
+    up = np.array(m.col[1][:3], dtype=np.float64)
+    cam = cam_obj.data
+    aspect = width / height
+    if cam.type == "ORTHO":
+        # ortho_scale spans the larger side (AUTO fit); core's size is the vertical extent.
+        size = cam.ortho_scale / aspect if aspect >= 1 else cam.ortho_scale
+        return {"type": "orthographic", "position": pos.tolist(), "target": (pos + fwd).tolist(),
+                "up": up.tolist(), "size": float(size)}
+    fit = cam.sensor_fit
+    if fit == "VERTICAL" or (fit == "AUTO" and aspect < 1):
+        sensor = cam.sensor_height if fit == "VERTICAL" else cam.sensor_width
+        half_v = math.atan(sensor / 2 / cam.lens)
+    else:
+        half_v = math.atan(math.tan(math.atan(cam.sensor_width / 2 / cam.lens)) / aspect)
+    return {"type": "perspective", "position": pos.tolist(), "target": (pos + fwd).tolist(),
+            "up": up.tolist(), "fov": math.degrees(2 * half_v)}
+
+
+def scene_dict(context, ht=None):
+    """Core's scene description from the properties and the selection (at the current frame)."""
+    ht = ht or context.scene.hypertexture
+    s = {"source": _source(context, ht), "texture": texture(ht.preset, ht), "seed": int(ht.seed),
+         "field": {"voxel_size": float(ht.voxel_size)} if ht.use_voxel_size else {"resolution": int(ht.resolution)},
+         "image": {"width": int(ht.width), "height": int(ht.height),
+                   "background": None if ht.transparent else [0.02, 0.02, 0.03]},
+         "march": {"step_voxels": float(ht.step), "skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+    if not ht.auto_radii:
+        if not ht.r_inner < ht.r_outer:
+            raise ValueError(f"r_inner ({ht.r_inner:g}) must be smaller than r_outer ({ht.r_outer:g})")
+        s["r_inner"], s["r_outer"] = float(ht.r_inner), float(ht.r_outer)
+    if ht.clip_object is not None:
+        clip = clip_surface(ht.clip_object, ht.clip_shape, context)
+        clip["invert"] = not ht.clip_invert  # the other side is a layer over the main texture
+        # The panel's parameters belong to the main preset; the other side takes its preset as is.
+        other = {"chain": []} if ht.other_preset == "NONE" else {"preset": ht.other_preset}
+        s["layers"] = [{"texture": other, "clip": clip, "blend": float(ht.blend)}]
+    cam = context.scene.camera
+    if ht.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
+        s["camera"] = camera_dict(cam, ht.width, ht.height)
+    return s

@@ -1,0 +1,283 @@
+"""Operators: render an image, bake a volume, render the frame range.
+
+Each operator has three parts: ``plan`` gathers Blender data into core's scene dicts (main
+thread); the work runs core (no bpy: in a worker thread when invoked from the UI, so the
+progress bar moves and Esc cancels; inline in background mode and from scripts, where
+timers never fire); ``finish`` writes files and makes datablocks (main thread). Nothing is
+written or created before the work is complete, so a cancelled or failed run leaves the
+scene and files as they were.
+"""
+import os
+import threading
+
+import bpy
+
+from ..core.scene import Cancelled, bake, render, resolve_texture
+from . import bridge, output
+
+
+class _Job:
+    """Core work with a progress fraction and a cancel flag, run inline or in a thread."""
+
+    def __init__(self, work):
+        self.work = work
+        self.fraction = 0.0
+        self.label = ""
+        self.cancel = False
+        self.result = self.error = None
+        self.cancelled = False
+        self.done = threading.Event()
+        self.on_progress = None  # inline runs only: it may touch bpy
+
+    def progress(self, fraction, label=None):
+        if self.cancel:
+            raise Cancelled()
+        self.fraction = float(fraction)
+        if label is not None:
+            self.label = label
+        if self.on_progress is not None:
+            self.on_progress(self.fraction)
+
+    def run(self):
+        try:
+            self.result = self.work(self)
+        except Cancelled:
+            self.cancelled = True
+        except (ValueError, OSError, MemoryError) as e:
+            self.error = str(e) or type(e).__name__
+        finally:
+            self.done.set()
+
+
+class _Runner:
+    """Mixin: execute (blocking) and invoke/modal (threaded, progress, Esc) around plan/finish."""
+    _busy = False  # one job at a time: the field cache is shared
+
+    def plan(self, context):  # -> (work(job) -> result, finish(context, result) -> message)
+        raise NotImplementedError
+
+    def _start(self, context):
+        if _Runner._busy:
+            self.report({"ERROR"}, "A Hypertexture job is already running: wait for it or press Esc")
+            return None
+        try:
+            work, self._finish = self.plan(context)
+        except ValueError as e:
+            self.report({"ERROR"}, str(e))
+            return None
+        self._job = _Job(work)
+        return self._job
+
+    def _end(self, context):
+        job = self._job
+        if job.cancelled:
+            self.report({"WARNING"}, "Cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if job.error is not None:
+            self.report({"ERROR"}, job.error)
+            return {"CANCELLED"}
+        try:
+            msg = self._finish(context, job.result)
+        except (ValueError, OSError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self.report({"INFO"}, msg)
+        return {"FINISHED"}
+
+    def execute(self, context):
+        job = self._start(context)
+        if job is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        _Runner._busy = True
+        try:
+            job.on_progress = wm.progress_update
+            job.run()
+        finally:
+            _Runner._busy = False
+            wm.progress_end()
+        return self._end(context)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        job = self._start(context)
+        if job is None:
+            return {"CANCELLED"}
+        _Runner._busy = True
+        self._thread = threading.Thread(target=job.run, name="hypertexture", daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _teardown(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        _Runner._busy = False
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel = True
+            job.done.wait()
+            self._teardown(context)
+            return self._end(context)
+        if event.type == "TIMER":
+            context.window_manager.progress_update(job.fraction)
+            if context.workspace is not None:
+                context.workspace.status_text_set(
+                    f"Hypertexture: {job.label} {100 * job.fraction:.0f}%  (Esc to cancel)")
+            if job.done.is_set():
+                self._thread.join()
+                self._teardown(context)
+                return self._end(context)
+        return {"PASS_THROUGH"}
+
+
+def _emissive(scene):
+    return resolve_texture(scene["texture"]).get("colour", {}).get("model") == "ramp"
+
+
+def _show(context, img):
+    for area in (context.screen.areas if context.screen else []):
+        if area.type == "IMAGE_EDITOR":
+            area.spaces.active.image = img
+
+
+class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
+    """Render the selected meshes (or the volume file) with hypertexture into an image"""
+    bl_idname = "hypertexture.render_image"
+    bl_label = "Render Hypertexture Image"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def plan(self, context):
+        ht = context.scene.hypertexture
+        scene = bridge.scene_dict(context, ht)
+        path = output.check_writable(ht.output_path, "Output file") if ht.output_path else None
+        if path and not path.lower().endswith((".png", ".exr")):
+            raise ValueError(f"Output file '{ht.output_path}' must end in .png or .exr")
+        name = ht.image_name or "Hypertexture"
+
+        def work(job):
+            job.progress(0.0, "rendering")
+            return render(scene, cache=bridge.CACHE, progress=job.progress)
+
+        def finish(context, result):
+            rgba, info = result
+            if path:
+                output.write_image(path, rgba)
+            img = output.image_datablock(name, rgba)
+            _show(context, img)
+            return (f"Hypertexture: {rgba.shape[1]}x{rgba.shape[0]} into image '{img.name}'"
+                    + (f" and {path}" if path else "") + f" ({info['samples']} samples)")
+        return work, finish
+
+
+class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
+    """Bake the hypertexture to an OpenVDB file (density, color) and a Volume object that renders it"""
+    bl_idname = "hypertexture.bake_volume"
+    bl_label = "Bake Hypertexture Volume"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def plan(self, context):
+        ht = context.scene.hypertexture
+        scene = bridge.scene_dict(context, ht)
+        path = output.check_writable(ht.vdb_path, "VDB file")
+        if not path.lower().endswith(".vdb"):
+            raise ValueError(f"VDB file '{ht.vdb_path}' must end in .vdb")
+        output.openvdb()  # fail now, not after the work, if this Blender has none
+        emissive = _emissive(scene)
+
+        def work(job):
+            job.progress(0.0, "baking")
+            density, colour, info = bake(scene, cache=bridge.CACHE, progress=job.progress)
+            tmp = output.temp_path(path)
+            try:
+                output.write_vdb(tmp, density, colour)
+            except BaseException:
+                os.remove(tmp)
+                raise
+            return tmp, info
+
+        def finish(context, result):
+            tmp, info = result
+            os.replace(tmp, path)
+            obj = output.volume_object(context, "Hypertexture Volume", path, emissive)
+            return f"Hypertexture: baked {info['grid'][::-1]} voxels to {path} (object '{obj.name}')"
+        return work, finish
+
+
+class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
+    """Render the scene's frame range with hypertexture: numbered images (####) or a VDB sequence"""
+    bl_idname = "hypertexture.render_animation"
+    bl_label = "Render Hypertexture Animation"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def plan(self, context):
+        sc = context.scene
+        ht = sc.hypertexture
+        frames = list(range(sc.frame_start, sc.frame_end + 1, max(1, sc.frame_step)))
+        volumes = ht.animation_output == "VOLUMES"
+        if volumes:
+            base = output.check_writable(ht.vdb_path, "VDB file")
+            stem = base[:-4] if base.lower().endswith(".vdb") else base
+            paths = [f"{stem}_{f:04d}.vdb" for f in frames]
+        else:
+            fmt = sc.render.image_settings.file_format
+            if fmt not in ("PNG", "OPEN_EXR"):
+                raise ValueError(f"Animation images are written as PNG or OpenEXR: set the output format "
+                                 f"(Output Properties) to one of them, not {fmt}")
+            paths = [bpy.path.abspath(sc.render.frame_path(frame=f)) for f in frames]
+            output.check_writable(paths[0], "Animation output path")
+        # Blender evaluates keyframes on frame change, so read the properties frame by frame.
+        current = sc.frame_current
+        scenes = []
+        try:
+            for f in frames:
+                sc.frame_set(f)
+                scenes.append(bridge.scene_dict(context, ht))
+        finally:
+            sc.frame_set(current)
+        emissive = _emissive(scenes[0])
+
+        def work(job):
+            done = []
+            try:
+                for i, (f, scene) in enumerate(zip(frames, scenes)):
+                    def step(x, i=i, f=f):
+                        job.progress((i + x) / len(frames), f"frame {f}")
+                    if volumes:
+                        density, colour, _ = bake(scene, cache=bridge.CACHE, progress=step)
+                        tmp = output.temp_path(paths[i])
+                        done.append(tmp)
+                        output.write_vdb(tmp, density, colour)
+                    else:
+                        done.append(render(scene, cache=bridge.CACHE, progress=step)[0])
+            except BaseException:
+                for t in done:
+                    if isinstance(t, str) and os.path.exists(t):
+                        os.remove(t)
+                raise
+            return done
+
+        def finish(context, result):
+            for p, item in zip(paths, result):
+                if volumes:
+                    os.replace(item, p)
+                else:
+                    output.write_image(p, item)
+            if volumes:
+                output.volume_object(context, "Hypertexture Volume", paths[0], emissive,
+                                     sequence=(frames[0], len(frames)))
+            return f"Hypertexture: {len(frames)} frames written ({paths[0]} ... {paths[-1]})"
+        return work, finish
+
+
+CLASSES = (HYPERTEXTURE_OT_render_image, HYPERTEXTURE_OT_bake_volume, HYPERTEXTURE_OT_render_animation)

@@ -1,0 +1,106 @@
+"""The 3D View sidebar panel ("Hypertexture" tab) and the user presets menu.
+
+``draw_settings`` lays the panel out on any layout-like object, so tests can record which
+properties it shows for every preset.
+"""
+import bpy
+from bl_operators.presets import AddPresetBase
+from bpy.types import Menu, Operator, Panel
+
+from ..core import presets as _presets
+
+PRESET_DIR = "hypertexture"
+# Saved with a user preset, in this order (the preset first: choosing it resets the rest).
+PRESET_VALUES = ["preset", "frequency", "amplitude", "octaves", "spacing", "length", "radius", "curl",
+                 "opacity", "seed", "auto_radii", "r_inner", "r_outer", "other_preset", "blend", "step"]
+
+
+class HYPERTEXTURE_MT_presets(Menu):
+    bl_label = "Hypertexture Presets"
+    preset_subdir = PRESET_DIR
+    preset_operator = "script.execute_preset"
+    draw = Menu.draw_preset
+
+
+class HYPERTEXTURE_OT_preset_add(AddPresetBase, Operator):
+    """Save the texture settings as a preset of your own (or remove one)"""
+    bl_idname = "hypertexture.preset_add"
+    bl_label = "Add Hypertexture Preset"
+    preset_menu = "HYPERTEXTURE_MT_presets"
+    preset_defines = ["ht = bpy.context.scene.hypertexture"]
+    preset_values = [f"ht.{k}" for k in PRESET_VALUES]
+    preset_subdir = PRESET_DIR
+
+
+def draw_settings(layout, ht):
+    """The panel's contents for settings ``ht``: source, texture, clipping, output."""
+    box = layout.box()
+    box.label(text="Source", icon="MESH_DATA")
+    box.prop(ht, "source", text="")
+    if ht.source == "VOLUME":
+        box.prop(ht, "volume_path")
+        box.prop(ht, "threshold")
+        if ht.volume_path and not ht.volume_path.lower().endswith((".nrrd", ".nhdr")):
+            box.prop(ht, "raw_shape")
+            box.prop(ht, "raw_dtype")
+            box.prop(ht, "raw_spacing")
+    box.prop(ht, "use_voxel_size")
+    box.prop(ht, "voxel_size" if ht.use_voxel_size else "resolution")
+    box.prop(ht, "auto_radii")
+    if not ht.auto_radii:
+        row = box.row(align=True)
+        row.prop(ht, "r_inner")
+        row.prop(ht, "r_outer")
+
+    box = layout.box()
+    box.label(text="Texture", icon="TEXTURE")
+    row = box.row(align=True)
+    row.menu("HYPERTEXTURE_MT_presets", text="User Presets")
+    row.operator("hypertexture.preset_add", text="", icon="ADD")
+    row.operator("hypertexture.preset_add", text="", icon="REMOVE").remove_active = True
+    box.prop(ht, "preset")
+    for key in _presets.parameters(ht.preset):
+        box.prop(ht, key)
+    box.prop(ht, "seed")
+
+    box = layout.box()
+    box.label(text="Clipping and Blending", icon="MOD_BOOLEAN")
+    box.prop(ht, "clip_object")
+    if ht.clip_object is not None:
+        box.prop(ht, "clip_shape")
+        box.prop(ht, "clip_invert")
+        box.prop(ht, "blend")
+        box.prop(ht, "other_preset")
+
+    box = layout.box()
+    box.label(text="Output", icon="RENDER_STILL")
+    box.prop(ht, "camera")
+    row = box.row(align=True)
+    row.prop(ht, "width")
+    row.prop(ht, "height")
+    box.prop(ht, "step")
+    row = box.row(align=True)
+    row.prop(ht, "skip")
+    row.prop(ht, "jitter")
+    row.prop(ht, "transparent")
+    box.prop(ht, "image_name")
+    box.prop(ht, "output_path")
+    box.operator("hypertexture.render_image", icon="RENDER_STILL")
+    box.prop(ht, "vdb_path")
+    box.operator("hypertexture.bake_volume", icon="VOLUME_DATA")
+    box.prop(ht, "animation_output")
+    box.operator("hypertexture.render_animation", icon="RENDER_ANIMATION")
+
+
+class HYPERTEXTURE_PT_main(Panel):
+    bl_idname = "HYPERTEXTURE_PT_main"
+    bl_label = "Hypertexture"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Hypertexture"
+
+    def draw(self, context):
+        draw_settings(self.layout, context.scene.hypertexture)
+
+
+CLASSES = (HYPERTEXTURE_MT_presets, HYPERTEXTURE_OT_preset_add, HYPERTEXTURE_PT_main)

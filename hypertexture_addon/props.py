@@ -1,0 +1,108 @@
+"""Settings: one PropertyGroup at ``bpy.types.Scene.hypertexture``.
+
+Every number is an ordinary animatable property, so Blender keyframes drive it; the
+animation operator reads the properties frame by frame (``bridge.scene_dict``). Texture
+parameters start at the chosen preset's values (``core.presets.parameters``) and are sent to
+core only where they differ from them, so an untouched preset renders exactly as core's.
+"""
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+                       IntVectorProperty, PointerProperty, StringProperty)
+
+from ..core import presets as _presets
+
+PRESET_ITEMS = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
+OTHER_ITEMS = [("NONE", "Bare Soft Object", "No texture on the other side: the soft object itself")] + PRESET_ITEMS
+# Parameters a preset may expose, with their UI limits (core validates the full range).
+PARAMS = ("frequency", "amplitude", "octaves", "spacing", "length", "radius", "curl", "opacity")
+
+
+def _load_preset_values(self, _context):
+    for key, value in _presets.parameters(self.preset).items():
+        setattr(self, key, value)
+
+
+def _is_clip_candidate(_self, obj):
+    return obj.type in {"MESH", "EMPTY"}
+
+
+class HypertextureSettings(bpy.types.PropertyGroup):
+    # Source
+    source: EnumProperty(name="Source", default="SELECTED", items=[
+        ("SELECTED", "Selected Meshes", "The selected mesh objects, evaluated (modifiers applied), in world space"),
+        ("VOLUME", "Volume File", "A CT or voxel volume: NRRD (.nrrd/.nhdr), or raw with its shape and type"),
+    ])
+    volume_path: StringProperty(name="Volume", subtype="FILE_PATH", description="NRRD or raw volume file")
+    threshold: FloatProperty(name="Threshold", default=0.5, description="Object = voxels at or above this value")
+    raw_shape: IntVectorProperty(name="Raw Shape (z, y, x)", size=3, min=0, default=(0, 0, 0),
+                                 description="Voxels per axis of a raw file, slowest first")
+    raw_dtype: EnumProperty(name="Raw Type", default="uint8", items=[
+        (t, t, f"Raw voxels stored as {t}") for t in ("uint8", "int8", "uint16", "int16", "float32")])
+    raw_spacing: FloatVectorProperty(name="Raw Spacing (z, y, x)", size=3, min=1e-6, default=(1.0, 1.0, 1.0))
+    resolution: IntProperty(name="Resolution", default=96, min=8, max=1024,
+                            description="Voxels along the longest side of the field (object and soft region)")
+    use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
+    voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
+    auto_radii: BoolProperty(name="Radii from Preset", default=True,
+                             description="r_inner 0 and r_outer from the preset, relative to the object's size")
+    r_inner: FloatProperty(name="r_inner", default=0.0, subtype="DISTANCE",
+                           description="Distance inside which the density is 1 (may be negative: into the object)")
+    r_outer: FloatProperty(name="r_outer", default=0.1, subtype="DISTANCE",
+                           description="Distance beyond which the density is 0")
+    # Texture
+    preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default="fire", update=_load_preset_values)
+    frequency: FloatProperty(name="Frequency", default=4.0, min=0.0, soft_max=64.0)
+    amplitude: FloatProperty(name="Amplitude", default=0.25, min=0.0, soft_max=2.0)
+    octaves: FloatProperty(name="Octaves", default=4.0, min=1.0, max=24.0,
+                           description="Turbulence or fractal octaves (fractional values blend in the last)")
+    spacing: FloatProperty(name="Spacing", default=0.05, min=1e-6, soft_max=0.5, description="Fur root spacing")
+    length: FloatProperty(name="Length", default=0.15, min=1e-6, soft_max=1.0, description="Fur filament length")
+    radius: FloatProperty(name="Radius", default=0.012, min=1e-7, soft_max=0.1, description="Fur filament radius")
+    curl: FloatProperty(name="Curl", default=8.0, soft_min=-50.0, soft_max=50.0, description="Fur turns per unit length")
+    opacity: FloatProperty(name="Opacity", default=3.0, min=0.0, soft_max=100.0,
+                           description="Optical depth across the soft region at density 1")
+    seed: IntProperty(name="Seed", default=0, min=0)
+    # Clipping and blending
+    clip_object: PointerProperty(name="Clip Object", type=bpy.types.Object, poll=_is_clip_candidate,
+                                 description="The texture applies on one side of this object only")
+    clip_shape: EnumProperty(name="Clip Shape", default="PLANE", items=[
+        ("PLANE", "Plane", "The object's local XY plane; the texture applies on its +Z side"),
+        ("SPHERE", "Sphere", "A sphere at the object (radius: half its largest dimension, or an empty's size)"),
+        ("BOX", "Box", "The object's world-space bounding box"),
+        ("MESH", "Mesh", "The mesh itself (may be open: sided by its winding number)"),
+    ])
+    clip_invert: BoolProperty(name="Invert", default=False, description="Apply the texture on the other side")
+    blend: FloatProperty(name="Blend Width", default=0.0, min=0.0, subtype="DISTANCE",
+                         description="Blend the two sides over this width (0: a hard clip)")
+    other_preset: EnumProperty(name="Other Side", items=OTHER_ITEMS, default="NONE")
+    # Rendering
+    camera: EnumProperty(name="Camera", default="SCENE", items=[
+        ("SCENE", "Scene Camera", "The scene's active camera (framed automatically if there is none)"),
+        ("AUTO", "Automatic", "Frame the object and its soft region"),
+    ])
+    width: IntProperty(name="Width", default=256, min=1, max=16384)
+    height: IntProperty(name="Height", default=256, min=1, max=16384)
+    step: FloatProperty(name="Step (voxels)", default=1.0, min=0.01, max=100.0)
+    skip: BoolProperty(name="Empty-Space Skipping", default=True)
+    jitter: BoolProperty(name="Jitter", default=True)
+    transparent: BoolProperty(name="Transparent", default=True, description="No background colour (alpha)")
+    # Output
+    image_name: StringProperty(name="Image", default="Hypertexture")
+    output_path: StringProperty(name="Output File", subtype="FILE_PATH", default="",
+                                description="Also write the image here (.png or .exr); empty: image datablock only")
+    vdb_path: StringProperty(name="VDB File", subtype="FILE_PATH", default="//hypertexture.vdb")
+    animation_output: EnumProperty(name="Animation Output", default="IMAGES", items=[
+        ("IMAGES", "Images", "Numbered images at the scene's output path (####)"),
+        ("VOLUMES", "Volumes", "A numbered VDB sequence next to the VDB file, and a Volume object playing it"),
+    ])
+
+
+CLASSES = (HypertextureSettings,)
+
+
+def register():
+    bpy.types.Scene.hypertexture = PointerProperty(type=HypertextureSettings)
+
+
+def unregister():
+    del bpy.types.Scene.hypertexture

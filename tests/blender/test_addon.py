@@ -1,0 +1,390 @@
+"""The extension in real Blender (bpy module): install, operators, output, panel, errors."""
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+try:
+    import bpy
+except ImportError:
+    bpy = None
+
+ROOT = Path(__file__).resolve().parents[2]
+PAWN = ROOT.parent / "shared" / "datasets" / "meshes" / "chess_pawn.obj"
+
+
+def has_openvdb(pkg):
+    try:
+        pkg.hypertexture_addon.output.openvdb()
+        return True
+    except ValueError:
+        return False
+
+
+def image_array(img):
+    w, h = img.size
+    a = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(a)
+    return a.reshape(h, w, 4)[::-1]
+
+
+# ---- packaging ------------------------------------------------------------------------------
+
+def test_manifest_validates_and_the_zip_holds_only_the_extension(built_zip, ext):
+    ext_tool, run_ext = ext
+    r = run_ext("validate", "--valid-tags", str(ext_tool("tags")), str(ROOT))
+    assert r.returncode == 0, r.stdout + r.stderr
+    names = zipfile.ZipFile(built_zip).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names
+    assert "core/scene.py" in names and "hypertexture_addon/ops.py" in names
+    assert "core/presets/fire.json" in names
+    for junk in ("tests/", "bench/", ".ci/", "docs/", "requirements.txt", ".venv"):
+        assert not any(n.startswith(junk) for n in names), junk
+    assert not any("numpy" in n for n in names)  # never bundle numpy
+
+
+def test_register_unregister_register(fresh, installed):
+    import addon_utils
+    assert hasattr(bpy.types.Scene, "hypertexture") and hasattr(bpy.ops.hypertexture, "render_image")
+    addon_utils.disable(installed, default_set=True)
+    assert not hasattr(bpy.types.Scene, "hypertexture")
+    assert "HYPERTEXTURE_PT_main" not in dir(bpy.types)
+    addon_utils.enable(installed, default_set=True, handle_error=None)
+    assert hasattr(bpy.types.Scene, "hypertexture") and "HYPERTEXTURE_PT_main" in dir(bpy.types)
+
+
+def test_no_sys_path_edits_and_relative_imports_only():
+    for path in list((ROOT / "hypertexture_addon").glob("*.py")) + [ROOT / "__init__.py"]:
+        text = path.read_text()
+        assert "sys.path" not in text, path
+        for line in text.splitlines():
+            s = line.strip()
+            if s.startswith(("from core", "import core", "from hypertexture_addon", "import hypertexture")):
+                pytest.fail(f"{path.name}: absolute import of our own package: {s}")
+
+
+# ---- operators ------------------------------------------------------------------------------
+
+def test_render_image_matches_core_for_the_same_settings(suzanne, fresh, tmp_path):
+    ht = bpy.context.scene.hypertexture
+    ht.output_path = str(tmp_path / "suzanne.png")
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    img = bpy.data.images["Hypertexture"]
+    px = image_array(img)
+    assert px.shape == (48, 48, 4)
+    assert px[..., 3].max() > 0.5 and px[..., 3].min() == 0 and px[..., :3].std() > 0.02  # non-trivial
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    ref, _ = fresh.core.scene.render(scene)
+    np.testing.assert_allclose(px, ref, atol=1e-6)
+    from_file = fresh.core.image.read_png(tmp_path / "suzanne.png")
+    assert np.array_equal(from_file, fresh.core.image.to_uint8(ref))
+
+
+def test_render_image_on_the_chess_pawn(fresh, tmp_path):
+    if not PAWN.exists():
+        pytest.skip(f"{PAWN} not found")
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.wm.obj_import(filepath=str(PAWN))
+    pawn = bpy.context.selected_objects[0]
+    ht = bpy.context.scene.hypertexture
+    ht.width = ht.height = 40
+    ht.resolution = 40
+    ht.camera = "AUTO"
+    assert pawn.type == "MESH"
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    px = image_array(bpy.data.images["Hypertexture"])
+    assert px[..., 3].max() > 0.5 and px[..., :3].max() > 0.3
+
+
+def test_exr_output_keeps_float_values(suzanne, fresh, tmp_path):
+    ht = bpy.context.scene.hypertexture
+    ht.output_path = str(tmp_path / "s.exr")
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    back = bpy.data.images.load(str(tmp_path / "s.exr"))
+    np.testing.assert_allclose(image_array(back), image_array(bpy.data.images["Hypertexture"]), atol=1e-6)
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # no temporary left
+
+
+def test_fields_are_cached_until_the_mesh_or_its_matrix_changes(suzanne, fresh):
+    cache = fresh.hypertexture_addon.bridge.CACHE
+    bpy.ops.hypertexture.render_image()
+    misses = cache.misses
+    ht = bpy.context.scene.hypertexture
+    ht.frequency = 6.0  # texture only: no new field
+    bpy.ops.hypertexture.render_image()
+    assert cache.misses == misses
+    suzanne.location.x += 0.5
+    bpy.context.view_layer.update()
+    bpy.ops.hypertexture.render_image()
+    assert cache.misses > misses
+
+
+def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne, fresh, tmp_path):
+    if not has_openvdb(fresh):
+        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    ht = bpy.context.scene.hypertexture
+    ht.resolution = 32
+    ht.vdb_path = str(tmp_path / "suzanne.vdb")
+    assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+    ob = bpy.data.objects["Hypertexture Volume"]
+    vol = ob.data
+    assert vol.grids.load()
+    grids = {g.name: (g.data_type, g.channels) for g in vol.grids}
+    assert grids == {"density": ("FLOAT", 1), "color": ("VECTOR_FLOAT", 3)}
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    density, colour, info = fresh.core.scene.bake(scene)
+    assert info["evaluated"] < info["voxels"]  # empty space is not evaluated
+    vdb = fresh.hypertexture_addon.output.openvdb()
+    back = vdb.read(str(tmp_path / "suzanne.vdb"), "density")
+    assert tuple(back.evalActiveVoxelDim()) <= density.values.shape[::-1]  # sizes: within the field grid
+    arr = np.zeros(density.values.shape[::-1], np.float32)
+    back.copyToArray(arr)
+    np.testing.assert_allclose(arr, density.values.transpose(2, 1, 0), rtol=1e-6)
+    assert ob.data.materials[0].name.startswith("Hypertexture Volume")
+    # A tiny Cycles render of the baked volume is not empty.
+    sc = bpy.context.scene
+    for o in list(sc.objects):
+        if o.type == "MESH":
+            o.hide_render = True
+    sc.render.engine = "CYCLES"
+    sc.cycles.device = "CPU"
+    sc.cycles.samples = 4
+    sc.cycles.use_denoising = False
+    sc.render.resolution_x = sc.render.resolution_y = 32
+    sc.render.resolution_percentage = 100
+    sc.render.filepath = str(tmp_path / "cycles.png")
+    sc.render.image_settings.file_format = "PNG"
+    bpy.ops.render.render(write_still=True)
+    img = bpy.data.images.load(str(tmp_path / "cycles.png"))
+    px = image_array(img)
+    assert np.abs(px[..., :3] - px[0, 0, :3]).max() > 0.05  # something besides the background
+
+
+def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp_path):
+    sc = bpy.context.scene
+    ht = sc.hypertexture
+    sc.frame_start, sc.frame_end = 1, 2
+    sc.render.filepath = str(tmp_path / "frame_####")
+    sc.render.image_settings.file_format = "PNG"
+    ht.frequency = 2.0
+    ht.keyframe_insert("frequency", frame=1)
+    ht.frequency = 8.0
+    ht.keyframe_insert("frequency", frame=2)
+    sc.frame_set(1)
+    assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ["frame_0001.png", "frame_0002.png"]
+    a, b = (fresh.core.image.read_png(tmp_path / f) for f in files)
+    assert np.abs(a.astype(int) - b.astype(int)).max() > 20
+    assert sc.frame_current == 1  # the scene is left as it was
+    # Frame 2 alone, from the properties at frame 2, equals the sequence's frame 2.
+    sc.frame_set(2)
+    ref, _ = fresh.core.scene.render(fresh.hypertexture_addon.bridge.scene_dict(bpy.context))
+    assert np.array_equal(b, fresh.core.image.to_uint8(ref))
+
+
+def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
+    if not has_openvdb(fresh):
+        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    sc = bpy.context.scene
+    ht = sc.hypertexture
+    ht.resolution = 24
+    sc.frame_start, sc.frame_end = 3, 4
+    ht.animation_output = "VOLUMES"
+    ht.vdb_path = str(tmp_path / "seq.vdb")
+    assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq_0003.vdb", "seq_0004.vdb"]
+    vol = bpy.data.objects["Hypertexture Volume"].data
+    assert vol.is_sequence and vol.frame_start == 3 and vol.frame_duration == 2
+
+
+def test_clip_object_and_other_preset_reach_core(suzanne, fresh):
+    bpy.ops.mesh.primitive_plane_add(size=4.0, location=(0, 0, 0.2))
+    plane = bpy.context.active_object
+    bpy.ops.object.select_all(action="DESELECT")
+    suzanne.select_set(True)
+    plane.select_set(True)  # the clip object is never part of the source
+    ht = bpy.context.scene.hypertexture
+    ht.clip_object = plane
+    ht.other_preset = "melt"
+    ht.blend = 0.3
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    (layer,) = scene["layers"]
+    assert layer["clip"]["type"] == "plane" and layer["clip"]["invert"] is True
+    np.testing.assert_allclose(layer["clip"]["normal"], [0, 0, 1], atol=1e-9)
+    assert layer["clip"]["offset"] == pytest.approx(-0.2)
+    assert layer["texture"] == {"preset": "melt"} and layer["blend"] == pytest.approx(0.3)
+    n_suzanne = len(suzanne.data.polygons)
+    assert len(scene["source"]["faces"]) < 2 * n_suzanne + 2  # no plane triangles in the source
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    for shape in ("SPHERE", "BOX", "MESH"):
+        ht.clip_shape = shape
+        clip = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["layers"][0]["clip"]
+        assert clip["type"] == shape.lower()
+
+
+def test_blender_camera_maps_onto_core(fresh):
+    cam = bpy.context.scene.camera
+    b = fresh.hypertexture_addon.bridge
+    d = b.camera_dict(cam, 400, 200)
+    # Blender's default camera: 50 mm lens on a 36 mm sensor fitted to the width.
+    import math
+    assert d["fov"] == pytest.approx(math.degrees(2 * math.atan(18 / 50 / 2)))
+    fwd = np.subtract(d["target"], d["position"])
+    assert np.dot(fwd, -np.array(d["position"])) > 0.9 * np.linalg.norm(d["position"])  # looks at the origin
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 6.0
+    assert b.camera_dict(cam, 400, 200)["size"] == pytest.approx(3.0)
+
+
+# ---- errors ---------------------------------------------------------------------------------
+
+def _error(op):
+    with pytest.raises(RuntimeError) as e:
+        op()
+    return str(e.value)
+
+
+def test_no_mesh_selected(fresh):
+    bpy.ops.object.select_all(action="DESELECT")
+    assert "No mesh selected" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_a_non_mesh_object_is_named(fresh):
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.context.scene.camera.select_set(True)
+    assert "'Camera' is a camera, not a mesh" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_an_empty_mesh_is_refused(fresh):
+    bpy.ops.object.select_all(action="DESELECT")
+    me = bpy.data.meshes.new("empty")
+    ob = bpy.data.objects.new("Empty Mesh", me)
+    bpy.context.scene.collection.objects.link(ob)
+    ob.select_set(True)
+    assert "'Empty Mesh' has no faces" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_too_fine_a_grid_says_how_much_memory(suzanne):
+    ht = bpy.context.scene.hypertexture
+    ht.use_voxel_size = True
+    ht.voxel_size = 0.001
+    msg = _error(bpy.ops.hypertexture.render_image)
+    assert "GiB" in msg and "voxel_size" in msg
+
+
+def test_radii_out_of_order(suzanne):
+    ht = bpy.context.scene.hypertexture
+    ht.auto_radii = False
+    ht.r_inner, ht.r_outer = 0.3, 0.1
+    assert "r_inner (0.3) must be smaller than r_outer (0.1)" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_unwritable_output_path_writes_nothing(suzanne, tmp_path):
+    ht = bpy.context.scene.hypertexture
+    ht.output_path = str(tmp_path / "missing" / "x.png")
+    assert "does not exist" in _error(bpy.ops.hypertexture.render_image)
+    assert "Hypertexture" not in bpy.data.images
+
+
+def test_cancel_leaves_scene_and_files_as_they_were(suzanne, fresh, tmp_path, monkeypatch):
+    ops = fresh.hypertexture_addon.ops
+    ht = bpy.context.scene.hypertexture
+    ht.output_path = str(tmp_path / "x.png")
+    original = ops._Job.progress
+
+    def press_esc(self, fraction, label=None):
+        self.cancel = True  # what Esc does in the modal handler
+        return original(self, fraction, label)
+    monkeypatch.setattr(ops._Job, "progress", press_esc)
+    assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
+    assert "Hypertexture" not in bpy.data.images and list(tmp_path.iterdir()) == []
+
+
+def test_undo_removes_the_created_image(suzanne):
+    # Background mode records no operator steps of its own, so mark the state before.
+    bpy.ops.ed.undo_push(message="scene set up")
+    bpy.ops.ed.undo_push(message="before")
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    assert "Hypertexture" in bpy.data.images
+    bpy.ops.ed.undo()
+    assert "Hypertexture" not in bpy.data.images
+
+
+# ---- panel ----------------------------------------------------------------------------------
+
+class Recorder:
+    """A stand-in layout: records every property the panel shows."""
+
+    def __init__(self, shown):
+        self.shown = shown
+
+    def prop(self, data, name, **kw):
+        self.shown.append((data, name))
+
+    def operator(self, idname, **kw):
+        self.shown.append(("op", idname))
+        return type("Props", (), {})()
+
+    def __getattr__(self, name):  # box, row, column, label, menu, separator ...
+        return lambda *a, **kw: self
+
+
+def test_panel_draws_every_preset_and_every_property_exists(fresh):
+    panel = fresh.hypertexture_addon.panel
+    ht = bpy.context.scene.hypertexture
+    bpy.ops.mesh.primitive_plane_add()
+    for clip in (None, bpy.context.active_object):
+        ht.clip_object = clip
+        for source in ("SELECTED", "VOLUME"):
+            ht.source = source
+            ht.volume_path = "/data/head.raw"
+            for name in fresh.core.presets.names():
+                ht.preset = name
+                shown = []
+                panel.draw_settings(Recorder(shown), ht)
+                props = [n for d, n in shown if d != "op"]
+                ops = [n for d, n in shown if d == "op"]
+                for n in props:
+                    assert n in ht.bl_rna.properties, n
+                for key in fresh.core.presets.parameters(name):
+                    assert key in props
+                for op in ops:
+                    mod, fn = op.split(".")
+                    assert hasattr(getattr(bpy.ops, mod), fn), op
+    # And through the real panel class with a real context.
+    assert "HYPERTEXTURE_PT_main" in dir(bpy.types)
+    assert bpy.types.HYPERTEXTURE_PT_main.bl_category == "Hypertexture"
+
+
+def test_choosing_a_preset_loads_its_parameters_and_user_presets_round_trip(fresh, tmp_path):
+    ht = bpy.context.scene.hypertexture
+    ht.preset = "fur"
+    assert ht.curl == fresh.core.presets.parameters("fur")["curl"]
+    ht.curl = 3.5
+    assert bpy.ops.hypertexture.preset_add(name="Loose Curls") == {"FINISHED"}
+    found = [p for d in bpy.utils.preset_paths("hypertexture") for p in Path(d).glob("*.py")]
+    assert [p.name for p in found] == ["Loose_Curls.py"]
+    ht.preset = "fire"
+    assert ht.frequency == 4.0
+    bpy.ops.script.execute_preset(filepath=str(found[0]), menu_idname="HYPERTEXTURE_MT_presets")
+    assert ht.preset == "fur" and ht.curl == pytest.approx(3.5)
+
+
+# ---- headless script ------------------------------------------------------------------------
+
+def test_example_script_renders_a_pawn_on_fire_and_bakes_a_vdb(tmp_path, fresh):
+    if not PAWN.exists():
+        pytest.skip(f"{PAWN} not found")
+    png, vdb = tmp_path / "pawn.png", tmp_path / "pawn.vdb"
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "user")}
+    cmd = [sys.executable, str(ROOT / "examples" / "pawn_fire.py"), "--mesh", str(PAWN), "--out", str(png),
+           "--vdb", str(vdb), "--size", "48", "--resolution", "40"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert png.exists()
+    assert vdb.exists() == has_openvdb(fresh)
