@@ -314,7 +314,8 @@ def build_field(s, cache=None, reach=None):
     """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
 
     ``reach``: (band reach, framing reach, exact reach) to build for instead of the scene's
-    own (``_reach``), e.g. the largest over an animation. Reuse the result as ``render(scene, field=...)``.
+    own (``_reach``), e.g. the largest over an animation. Reuse the result as
+    ``render(scene, field=...)``.
     """
     from .distance import distance_field
     from .mesh import mesh_distance_field

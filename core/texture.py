@@ -257,21 +257,31 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         nrm = np.linalg.norm(g, axis=1, keepdims=True)
         return np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
 
+    def shade(p, q, D):
+        if model == "ramp":
+            return _ramp(col["stops"], D) * float(col.get("emission", 1.0))
+        if model == "bozo":
+            idx = bozo(p * float(col.get("frequency", 1.0)), seed, col.get("bands", (-0.15, 0.15)))
+            base = np.asarray(col["rgbs"], dtype=np.float64)[np.minimum(idx, len(col["rgbs"]) - 1)]
+        else:
+            base = np.broadcast_to(np.asarray(col.get("rgb", (0.8, 0.8, 0.8)), dtype=np.float64), p.shape)
+        lam = np.clip(normals(p, q, D) @ ldir, 0.0, 1.0)
+        rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
+        if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
+            rgb = rgb * (0.25 + 0.75 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
+        return rgb
+
+    model = col.get("model")
+
     def sample(p):
         D, q = density(p)
-        model = col.get("model")
-        if model == "ramp":
-            rgb = _ramp(col["stops"], D) * float(col.get("emission", 1.0))
-        else:
-            if model == "bozo":
-                idx = bozo(p * float(col.get("frequency", 1.0)), seed, col.get("bands", (-0.15, 0.15)))
-                base = np.asarray(col["rgbs"], dtype=np.float64)[np.minimum(idx, len(col["rgbs"]) - 1)]
-            else:
-                base = np.broadcast_to(np.asarray(col.get("rgb", (0.8, 0.8, 0.8)), dtype=np.float64), p.shape)
-            lam = np.clip(normals(p, q, D) @ ldir, 0.0, 1.0)
-            rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
-            if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
-                rgb = rgb * (0.25 + 0.75 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
+        # Only samples with density show: colour (and normals, three evaluations more) there.
+        rgb = np.zeros((len(p), 3))
+        seen = D > 0
+        if seen.all():
+            rgb = shade(p, q, D)
+        elif seen.any():
+            rgb[seen] = shade(p[seen], q[seen], D[seen])
         return D, rgb
 
     return sample

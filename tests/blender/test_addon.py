@@ -388,3 +388,26 @@ def test_example_script_renders_a_pawn_on_fire_and_bakes_a_vdb(tmp_path, fresh):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert png.exists()
     assert vdb.exists() == has_openvdb(fresh)
+
+
+def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
+    core = fresh.core
+    z, y, x = np.mgrid[:24, :24, :24]
+    ball = ((x - 11.5) ** 2 + (y - 11.5) ** 2 + (z - 11.5) ** 2 < 64).astype(np.uint8) * 200
+    core.io.write_nrrd(tmp_path / "ball.nrrd", core.grid.Grid(ball, (0.1, 0.1, 0.1), (0, 0, 0)))
+    (tmp_path / "ball.raw").write_bytes(ball.tobytes())
+    ht = bpy.context.scene.hypertexture
+    ht.source = "VOLUME"
+    ht.threshold = 100
+    ht.width = ht.height = 32
+    ht.camera = "AUTO"
+    ht.volume_path = str(tmp_path / "ball.nrrd")
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    a = image_array(bpy.data.images["Hypertexture"])
+    assert a[..., 3].max() > 0.5
+    ht.volume_path = str(tmp_path / "ball.raw")
+    assert "needs its shape" in _error(bpy.ops.hypertexture.render_image)
+    ht.raw_shape = (24, 24, 24)
+    ht.raw_spacing = (0.1, 0.1, 0.1)
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    np.testing.assert_allclose(image_array(bpy.data.images["Hypertexture"]), a, atol=1e-6)
