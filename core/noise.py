@@ -51,32 +51,48 @@ def _split(x):
     return np.mod(xi, 256.0).astype(np.int32), x - xi
 
 
+@lru_cache(maxsize=64)
+def _gradient_tables(seed, dtype):
+    """For each permutation entry, its gradient's (x, y, z): one gather per corner and axis."""
+    h = permutation(seed) & 15
+    g = _GRAD.astype(dtype)
+    out = tuple(np.ascontiguousarray(g[h, i]) for i in range(3))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def noise(points, seed=0, dtype=np.float64):
     """Improved Perlin noise at points (..., 3); zero on the integer lattice; period 256."""
     p = np.asarray(points, dtype=np.float64)
     if p.shape[-1] != 3:
         raise ValueError(f"points must have shape (..., 3), got {p.shape}")
+    dtype = np.dtype(dtype).type
     perm = permutation(seed)
+    gx, gy, gz = _gradient_tables(int(seed or 0), dtype)
     (X, x), (Y, y), (Z, z) = (_split(p[..., i]) for i in range(3))
     x, y, z = (c.astype(dtype, copy=False) for c in (x, y, z))
     u, v, w = (c * c * c * (c * (c * 6 - 15) + 10) for c in (x, y, z))
     A = perm[X] + Y
     B = perm[X + 1] + Y
     AA, AB, BA, BB = perm[A] + Z, perm[A + 1] + Z, perm[B] + Z, perm[B + 1] + Z
-    g = _GRAD.astype(dtype)
 
-    def grad(h, dx, dy, dz):
-        gv = g[h & 15]
-        return gv[..., 0] * dx + gv[..., 1] * dy + gv[..., 2] * dz
+    def grad(i, dx, dy, dz):  # the corner hashed to perm[i]: its gradient dotted with the offset
+        return gx[i] * dx + gy[i] * dy + gz[i] * dz
 
-    one = dtype(1) if isinstance(dtype, type) else np.dtype(dtype).type(1)
+    def lerp(t, a, b):  # b is a fresh temporary: work in place
+        b -= a
+        b *= t
+        b += a
+        return b
+
+    one = dtype(1)
     x1, y1, z1 = x - one, y - one, z - one
-    lerp = lambda t, a, b: a + t * (b - a)
     n = lerp(w,
-             lerp(v, lerp(u, grad(perm[AA], x, y, z), grad(perm[BA], x1, y, z)),
-                  lerp(u, grad(perm[AB], x, y1, z), grad(perm[BB], x1, y1, z))),
-             lerp(v, lerp(u, grad(perm[AA + 1], x, y, z1), grad(perm[BA + 1], x1, y, z1)),
-                  lerp(u, grad(perm[AB + 1], x, y1, z1), grad(perm[BB + 1], x1, y1, z1))))
+             lerp(v, lerp(u, grad(AA, x, y, z), grad(BA, x1, y, z)),
+                  lerp(u, grad(AB, x, y1, z), grad(BB, x1, y1, z))),
+             lerp(v, lerp(u, grad(AA + 1, x, y, z1), grad(BA + 1, x1, y, z1)),
+                  lerp(u, grad(AB + 1, x, y1, z1), grad(BB + 1, x1, y1, z1))))
     return n
 
 

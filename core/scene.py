@@ -48,7 +48,7 @@ from . import control, presets
 from .grid import Grid, swept_minimum
 from .march import camera_rays, march, ray_box
 from .soft import check_radii
-from .texture import displacement_bound, displacement_box, make_sampler, validate_texture
+from .texture import displacement_bound, displacement_box, fur_reach, make_sampler, validate_texture
 
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
@@ -305,8 +305,7 @@ def _reach(s, size):
     r_inner, r_outer = _radii(s, size)
     texs = _textures(s, size)
     amax = max(displacement_bound(t) for t in texs)
-    fur = max([float(st["length"]) + float(st["radius"]) for t in texs for st in t.get("chain", [])
-               if st["op"] == "fur"], default=0.0)
+    fur = max([fur_reach(st) for t in texs for st in t.get("chain", []) if st["op"] == "fur"], default=0.0)
     return r_outer + amax, r_outer + 0.5 * amax, max(r_outer, fur)
 
 

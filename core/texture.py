@@ -96,21 +96,27 @@ def validate_texture(tex):
     return tex
 
 
+def _warp_peak(st):
+    """Largest offset one warp step gives one component: amplitude times the noise's peak."""
+    kind = st.get("kind", "noise")
+    o = float(st.get("octaves", 4))
+    sum_peak = 1.0 if kind == "noise" else 2.0 - 2.0 ** (1.0 - np.ceil(o))  # octave amplitudes 1, 1/2, ...
+    return float(st.get("amplitude", 0.1)) * _NOISE_MAX * sum_peak
+
+
+def fur_reach(st):
+    """How far a fur step's filaments reach from the surface."""
+    return float(st.get("length", 0.1)) + float(st.get("radius", 0.006))
+
+
 def displacement_bound(tex):
     """Largest distance any warp step can move a point (sum over steps)."""
     total = 0.0
     for st in tex.get("chain", []):
         if st["op"] == "fur":  # filaments reach their length beyond the surface
-            total += float(st.get("length", 0.1)) + float(st.get("radius", 0.006))
-            continue
-        if st["op"] != "warp":
-            continue
-        a = float(st.get("amplitude", 0.1))
-        kind = st.get("kind", "noise")
-        o = float(st.get("octaves", 4))
-        peak = _NOISE_MAX * (1.0 if kind == "noise" else (2.0 - 2.0 ** (1.0 - np.ceil(o))))
-        comps = 3 if st.get("axes", "xyz") == "xyz" else 1
-        total += a * peak * np.sqrt(comps)
+            total += fur_reach(st)
+        elif st["op"] == "warp":
+            total += _warp_peak(st) * np.sqrt(3 if st.get("axes", "xyz") == "xyz" else 1)
     return total
 
 
@@ -125,20 +131,16 @@ def displacement_box(tex):
     lo, hi = np.zeros(3), np.zeros(3)
     for st in tex.get("chain", []):
         if st["op"] == "fur":
-            r = float(st.get("length", 0.1)) + float(st.get("radius", 0.006))
-            lo -= r
-            hi += r
+            lo -= fur_reach(st)
+            hi += fur_reach(st)
             continue
         if st["op"] != "warp":
             continue
-        a = float(st.get("amplitude", 0.1))
-        kind = st.get("kind", "noise")
-        o = float(st.get("octaves", 4))
-        peak = a * _NOISE_MAX * (1.0 if kind == "noise" else (2.0 - 2.0 ** (1.0 - np.ceil(o))))
+        peak = _warp_peak(st)
         axes = [0, 1, 2] if st.get("axes", "xyz") == "xyz" else [_AXES[st["axes"]]]
         sign = float(st.get("sign", 1.0))
         for c in axes:
-            if kind == "turbulence":  # a sum of |noise|: one-sided
+            if st.get("kind", "noise") == "turbulence":  # a sum of |noise|: one-sided
                 lo[c] += min(0.0, sign * peak)
                 hi[c] += max(0.0, sign * peak)
             else:

@@ -1,7 +1,8 @@
 """Results into Blender: image datablocks, image files, OpenVDB files and Volume objects.
 
 Files are written to a temporary name in the target folder and renamed into place, so a
-failed or cancelled run never leaves a half-written file or replaces a good one.
+failed or cancelled run never leaves a half-written file or replaces a good one (VDB files
+are staged by the operators, which rename them only when a whole run has succeeded).
 """
 import os
 import tempfile
@@ -88,7 +89,10 @@ def openvdb():
 
 
 def write_vdb(path, density, colour):
-    """Grids "density" (float) and "color" (vec3) in world space, written atomically."""
+    """Grids "density" (float) and "color" (vec3) in world space, written to ``path`` as is.
+
+    Callers write to a ``temp_path`` and rename once everything is done (see ``ops``).
+    """
     vdb = openvdb()
     h = [float(x) for x in density.spacing[::-1]]  # x, y, z
     if not (abs(h[0] - h[1]) < 1e-9 * h[0] and abs(h[0] - h[2]) < 1e-9 * h[0]):
@@ -109,13 +113,7 @@ def write_vdb(path, density, colour):
     c = vdb.Vec3SGrid()
     c.copyFromArray(np.ascontiguousarray(colour.transpose(2, 1, 0, 3), dtype=np.float32))
     c = placed(c, "color")
-    tmp = temp_path(path)
-    try:
-        vdb.write(tmp, grids=[d, c])
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    vdb.write(path, grids=[d, c])
 
 
 def volume_material(emissive):
