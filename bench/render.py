@@ -1,13 +1,14 @@
 """Rendering: speed against error for the default scene and a CT head.
 
-    python bench/render.py [--quick] [--size N]
+    python bench/render.py [--quick] [--size N] [--picture docs/cthead.png]
 
 For each scene: a reference render at a fine step (a quarter voxel, no skipping), then
 renders at coarser steps with and without empty-space skipping. Columns: step (voxels),
 skipping, time (march only; the distance field is built once per scene and timed apart),
 samples evaluated, samples skipped, RMSE and max error of RGBA against the reference, and
 the images' max difference between skip and no-skip at the same step (should be ~0).
-Noise throughput (points per second per octave) is measured first.
+Noise throughput (points per second per octave) is measured first. ``--picture`` also
+renders the README's CThead picture (noise, fire, fractal on the bone surface).
 """
 from __future__ import annotations
 
@@ -21,8 +22,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from core import presets  # noqa: E402
+from core.image import write_png  # noqa: E402
 from core.noise import noise  # noqa: E402
-from core.scene import build_field, render, validate  # noqa: E402
+from core.scene import FieldCache, build_field, render, validate  # noqa: E402
 
 CTHEAD = ROOT.parent / "shared" / "datasets" / "volumes" / "unc_cthead_8bit.nhdr"
 
@@ -62,10 +65,27 @@ def run(name, scene, steps):
                   f"{info['skipped']} | {np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
 
 
+def cthead_picture(path, size):
+    cache = FieldCache()
+    base = {"source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
+            "image": {"width": size, "height": size},
+            "camera": {"position": [128, -330, 99], "target": [128, 128, 99], "up": [0, 0, -1], "fov": 40},
+            "light": {"direction": [-0.3, -1.0, -0.4]}}
+    fire = presets.load("fire", amplitude=0.12)
+    fire["chain"][0]["sign"] = 1.0  # the head's top is at -z in this volume: flames rise that way
+    imgs = []
+    for tex, r_outer in (({"preset": "noise", "amplitude": 0.012}, 3.0), (fire, 14.0),
+                         ({"preset": "fractal", "amplitude": 0.015}, 3.0)):
+        imgs.append(render({**base, "texture": tex, "r_outer": r_outer}, cache=cache)[0])
+    write_png(path, np.concatenate(imgs, axis=1))
+    print(f"\nwrote {path}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--picture", help="also write the CThead picture (PNG) here")
     args = ap.parse_args()
     for dt, rate in noise_rate():
         print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
@@ -80,6 +100,8 @@ def main():
             steps)
     else:
         print(f"(skipping the CThead: {CTHEAD} not found)")
+    if args.picture and CTHEAD.exists():
+        cthead_picture(args.picture, args.size)
 
 
 if __name__ == "__main__":
