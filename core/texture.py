@@ -32,6 +32,7 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 _NOISE_MAX = 1.04  # improved noise peaks a little above 1 (measured 1.027)
 
 WARP_KINDS = ("noise", "turbulence", "fractal")
+TEXTURE_KEYS = {"chain", "colour", "opacity", "r_outer", "step", "description"}
 DENSITY_OPS = {"bias": ("b", _dmf.bias), "gain": ("g", _dmf.gain),
                "schlick_bias": ("a", _dmf.schlick_bias), "schlick_gain": ("a", _dmf.schlick_gain)}
 
@@ -53,6 +54,10 @@ def validate_texture(tex):
     """Check a texture dict; raises ValueError naming the step and parameter."""
     if not isinstance(tex, dict):
         raise ValueError(f"texture must be a dict, got {type(tex).__name__}")
+    unknown = set(tex) - TEXTURE_KEYS
+    if unknown:
+        raise ValueError(f"texture: unknown key(s) {sorted(unknown)}; a chain texture takes {sorted(TEXTURE_KEYS)} "
+                         f"(parameters such as frequency belong to its steps, or to a preset)")
     chain = tex.get("chain", [])
     if not isinstance(chain, list):
         raise ValueError("texture chain must be a list of steps")

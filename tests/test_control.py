@@ -205,6 +205,15 @@ def test_bad_animation_is_refused_clearly(anim, match):
         validate({"animation": anim})
 
 
+def test_a_track_on_a_chain_texture_must_name_a_step_parameter():
+    anim = {"frames": [1, 2], "tracks": [{"path": "texture.frequency", "keys": [[1, 1.0], [2, 3.0]]}]}
+    chain = {"chain": [{"op": "warp", "frequency": 2.0}]}
+    with pytest.raises(ValueError, match="unknown key.*frequency"):
+        validate({"texture": chain, "animation": anim}, 2)
+    ok = {"frames": [1, 2], "tracks": [{"path": "texture.chain.0.frequency", "keys": [[1, 1.0], [2, 3.0]]}]}
+    assert validate({"texture": chain, "animation": ok}, 2)["texture_resolved"]["chain"][0]["frequency"] == 3.0
+
+
 MELT = {**TINY, "texture": {"preset": "melt"},
         "animation": {"frames": [1, 3], "tracks": [
             {"path": "texture.frequency", "keys": [[1, 1.0], [3, 4.0]]},
