@@ -45,6 +45,8 @@ class _Job:
             self.cancelled = True
         except (ValueError, OSError, MemoryError) as e:
             self.error = str(e) or type(e).__name__
+        except Exception as e:  # a bug: still a report, not a traceback in a worker thread
+            self.error = f"Hypertexture failed: {type(e).__name__}: {e}"
         finally:
             self.done.set()
 
