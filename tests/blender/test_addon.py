@@ -356,9 +356,13 @@ def test_panel_draws_every_preset_and_every_property_exists(fresh):
                 for op in ops:
                     mod, fn = op.split(".")
                     assert hasattr(getattr(bpy.ops, mod), fn), op
-    # And through the real panel class with a real context.
-    assert "HYPERTEXTURE_PT_main" in dir(bpy.types)
-    assert bpy.types.HYPERTEXTURE_PT_main.bl_category == "Hypertexture"
+    # And the registered panel's own draw(), with a real context.
+    from types import SimpleNamespace
+    cls = bpy.types.HYPERTEXTURE_PT_main
+    assert cls.bl_category == "Hypertexture" and cls.bl_space_type == "VIEW_3D" and cls.bl_region_type == "UI"
+    shown = []
+    cls.draw(SimpleNamespace(layout=Recorder(shown)), bpy.context)
+    assert ("op", "hypertexture.render_image") in shown and len(shown) > 20
 
 
 def test_choosing_a_preset_loads_its_parameters_and_user_presets_round_trip(fresh, tmp_path):
