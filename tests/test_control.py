@@ -277,3 +277,18 @@ def test_built_in_melting_example_is_a_valid_animation():
     assert control.frames(scene) == [1, 2, 3, 4]
     f = [validate(scene, n)["texture_resolved"]["chain"][0]["frequency"] for n in (1, 4)]
     assert f[1] > f[0]
+
+
+def test_cli_clip_mesh_applies_the_texture_inside_it(tmp_path):
+    v, f = box_mesh()
+    c = (v.min(axis=0) + v.max(axis=0)) / 2
+    small = c + (v - c) * 0.5 + [0, 0, 0.3]
+    obj = tmp_path / "clip.obj"
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in small)
+                   + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
+    out = tmp_path / "m.png"
+    assert main(["render", "--size", "32", "32", "--clip-mesh", str(obj), "--out", str(out)]) == 0
+    clipped = read_png(out)
+    assert main(["render", "--size", "32", "32", "--out", str(tmp_path / "plain.png")]) == 0
+    plain = read_png(tmp_path / "plain.png")
+    assert np.abs(clipped.astype(int) - plain.astype(int)).max() > 10  # fire only inside the box

@@ -415,3 +415,25 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     ht.raw_spacing = (0.1, 0.1, 0.1)
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     np.testing.assert_allclose(image_array(bpy.data.images["Hypertexture"]), a, atol=1e-6)
+
+
+def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkeypatch):
+    if not has_openvdb(fresh):
+        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    ops = fresh.hypertexture_addon.ops
+    sc = bpy.context.scene
+    ht = sc.hypertexture
+    ht.resolution = 24
+    sc.frame_start, sc.frame_end = 1, 3
+    ht.animation_output = "VOLUMES"
+    ht.vdb_path = str(tmp_path / "seq.vdb")
+    original = ops._Job.progress
+
+    def esc_in_frame_3(self, fraction, label=None):
+        if label == "frame 3":
+            self.cancel = True
+        return original(self, fraction, label)
+    monkeypatch.setattr(ops._Job, "progress", esc_in_frame_3)
+    assert bpy.ops.hypertexture.render_animation() == {"CANCELLED"}
+    assert list(tmp_path.iterdir()) == []  # frames 1 and 2 were staged, then removed
+    assert "Hypertexture Volume" not in bpy.data.objects
