@@ -119,3 +119,25 @@ def test_png_round_trip_and_atomic_write(tmp_path, rng):
     with pytest.raises(ValueError, match="shape"):
         write_png(tmp_path / "b.png", np.zeros((4, 4)))
     assert not (tmp_path / "b.png").exists()
+
+
+@pytest.mark.parametrize("lo, hi", [((0, 0, 0), (0, 0, 0)), ((-2, 0, 1), (5, 0, 4)), ((4, 4, 4), (6, 6, 6)),
+                                    ((-9, -9, -9), (-5, -5, -5))])
+def test_swept_minimum_against_a_plain_loop(lo, hi):
+    from core.grid import swept_minimum
+    v = np.random.default_rng(1).random((7, 9, 11)).astype(np.float32)
+    out = swept_minimum(Grid(v, (1, 1, 1), (0, 0, 0)), lo, hi).values
+    # Window: offsets in the (x, y, z) box widened by 3 voxels; outside the grid, the edge
+    # value minus the city-block distance to it.
+    a0 = np.floor(np.array(lo)[::-1]).astype(int) - 3
+    a1 = np.ceil(np.array(hi)[::-1]).astype(int) + 3
+    shape = np.array(v.shape)
+    ref = np.empty_like(v)
+    for z, y, x in np.ndindex(v.shape):
+        best = np.inf
+        for off in np.ndindex(*(a1 - a0 + 1)):
+            j = np.array([z, y, x]) + a0 + np.array(off)
+            c = np.clip(j, 0, shape - 1)
+            best = min(best, v[tuple(c)] - np.abs(j - c).sum())
+        ref[z, y, x] = best
+    np.testing.assert_allclose(out, ref, atol=1e-6)

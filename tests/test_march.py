@@ -165,3 +165,19 @@ def test_shared_parameter_overrides_reach_every_warp():
     assert len(warps) == 2 and all(s["frequency"] == 7.0 and s["amplitude"] == 0.3 for s in warps)
     with pytest.raises(ValueError, match="not one of"):
         load("fire", colour="red")
+
+
+def test_displacement_box_is_one_sided_for_turbulence_and_per_axis():
+    from core.texture import displacement_bound, displacement_box
+    from core.presets import load
+    fire = load("fire")  # turbulence along z, sign -1: lookups only move down
+    lo, hi = displacement_box(fire)
+    a = fire["chain"][0]["amplitude"] * 1.04 * (2 - 2 ** (1 - 4))
+    assert lo == pytest.approx([0, 0, -a]) and hi == pytest.approx([0, 0, 0])
+    noise = load("noise")  # plain noise on all three axes: symmetric
+    lo, hi = displacement_box(noise)
+    assert np.allclose(lo, -hi) and np.all(hi > 0)
+    # Warp boxes lie within the ball the band is built for (fur's box is looser: safe for skipping).
+    for tex in (fire, noise, load("melting_fire"), load("fractal")):
+        lo, hi = displacement_box(tex)
+        assert np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))) <= displacement_bound(tex) * (1 + 1e-12)
