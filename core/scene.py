@@ -196,7 +196,16 @@ class FieldCache:
     def __init__(self, capacity=8):
         self.capacity = capacity
         self._items = OrderedDict()
+        self._small = OrderedDict()
         self.hits = self.misses = 0
+
+    def memo(self, key, make):
+        """Small derived values (an animation's reach): kept apart, so they never evict a field."""
+        if key not in self._small:
+            self._small[key] = make()
+            while len(self._small) > 64:
+                self._small.popitem(last=False)
+        return self._small[key]
 
     def get(self, key, make):
         if key in self._items:
@@ -458,7 +467,10 @@ def _medium(scene, frame, field, cache, light=None):
     t0 = time.perf_counter()
     if field is None:
         kind, data, lo, hi = cache.get(("source", _fingerprint(s["source"])), lambda: _load_source(s["source"]))
-        field = build_field(s, cache, _scene_reach(scene, s, float((hi - lo).max())))
+        size = float((hi - lo).max())
+        # Every frame of an animation needs the same reach (all frames'): find it once.
+        reach = cache.memo(("reach", _fingerprint(scene), size), lambda: _scene_reach(scene, s, size))
+        field = build_field(s, cache, reach)
     t_field = time.perf_counter() - t0
     grid = field.grid
     r_inner, r_outer = _radii(s, field.size)

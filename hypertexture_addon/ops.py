@@ -200,13 +200,7 @@ class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
         def work(job):
             job.progress(0.0, "baking")
             density, colour, info = bake(scene, cache=bridge.CACHE, progress=job.progress)
-            tmp = output.temp_path(path)
-            try:
-                output.write_vdb(tmp, density, colour)
-            except BaseException:
-                os.remove(tmp)
-                raise
-            return tmp, info
+            return output.stage_vdb(path, density, colour), info
 
         def finish(context, result):
             tmp, info = result
@@ -257,9 +251,7 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                         job.progress((i + x) / len(frames), f"frame {f}")
                     if volumes:
                         density, colour, _ = bake(scene, cache=bridge.CACHE, progress=step)
-                        tmp = output.temp_path(paths[i])
-                        done.append(tmp)
-                        output.write_vdb(tmp, density, colour)
+                        done.append(output.stage_vdb(paths[i], density, colour))
                     else:
                         done.append(render(scene, cache=bridge.CACHE, progress=step)[0])
             except BaseException:

@@ -116,6 +116,18 @@ def write_vdb(path, density, colour):
     vdb.write(path, grids=[d, c])
 
 
+def stage_vdb(final, density, colour):
+    """Write the VDB to a temporary file beside ``final`` and return its path (removed
+    again if writing fails); the caller renames it once the whole run has succeeded."""
+    tmp = temp_path(final)
+    try:
+        write_vdb(tmp, density, colour)
+    except BaseException:
+        os.remove(tmp)
+        raise
+    return tmp
+
+
 def volume_material(emissive):
     """A Principled Volume reading the "density" and "color" grids."""
     name = "Hypertexture Volume (emissive)" if emissive else "Hypertexture Volume"

@@ -25,6 +25,11 @@ def has_openvdb(pkg):
         return False
 
 
+def need_openvdb(pkg):
+    if not has_openvdb(pkg):
+        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+
+
 def image_array(img):
     w, h = img.size
     a = np.empty(w * h * 4, np.float32)
@@ -124,8 +129,7 @@ def test_fields_are_cached_until_the_mesh_or_its_matrix_changes(suzanne, fresh):
 
 
 def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne, fresh, tmp_path):
-    if not has_openvdb(fresh):
-        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    need_openvdb(fresh)
     ht = bpy.context.scene.hypertexture
     ht.resolution = 32
     ht.vdb_path = str(tmp_path / "suzanne.vdb")
@@ -188,8 +192,7 @@ def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp
 
 
 def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
-    if not has_openvdb(fresh):
-        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    need_openvdb(fresh)
     sc = bpy.context.scene
     ht = sc.hypertexture
     ht.resolution = 24
@@ -418,8 +421,7 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
 
 
 def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkeypatch):
-    if not has_openvdb(fresh):
-        pytest.skip("this bpy build has no OpenVDB Python module (the bpy 4.2 wheel ships none)")
+    need_openvdb(fresh)
     ops = fresh.hypertexture_addon.ops
     sc = bpy.context.scene
     ht = sc.hypertexture
