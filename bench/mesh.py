@@ -58,7 +58,7 @@ def run_case(name, v, f, n, band_vox, analytic, igl, rng):
     else:
         ana = ""
         far = s[np.abs(d[s]) > 0.5 * h]
-        w = winding_number(Triangles(v, f), p[far])
+        w = winding_number(Triangles(v, f), p[far], exact_below=10**9)  # the exact sum
         sign_err = np.mean((d[far] < 0) != (np.abs(w) > 0.5))
     t = time.perf_counter()
     solid = voxelize(v, f, h, band)

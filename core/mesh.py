@@ -6,9 +6,10 @@ distance to the triangles themselves, only where the hypertexture can reach:
 * **Band.** Every voxel within ``band`` of the surface gets its exact Euclidean distance
   to the nearest triangle (point-triangle distance over all Voronoi regions: face, edges,
   vertices; a zero-area triangle falls back to its edges, a repeated vertex to a point).
-  Each triangle visits only the voxels of its own neighbourhood (a ball of radius
-  band + circumradius for small triangles, a slab along the plane for large ones), and a
-  voxel keeps the nearest candidate; work grows with the band's volume, not grid x faces.
+  The candidates for a voxel are the triangles whose face, edge or vertex Voronoi region
+  holds it (``core.voronoi``: prisms, wedges and cones scan-converted along lattice
+  lines), so a voxel is visited about once per feature near it and the work grows with
+  the band's volume, not with that volume times the triangles around each voxel.
 * **Sign.** Inside is where the generalized winding number w (Jacobson et al., "Robust
   inside-outside segmentation using generalized winding numbers", SIGGRAPH 2013) has
   |w| > 1/2. Next to the surface w jumps by one across it, so for a band voxel p with
@@ -30,6 +31,7 @@ import threading
 
 import numpy as np
 
+from . import voronoi
 from .grid import Grid
 from .parallel import map_chunks
 
@@ -103,12 +105,17 @@ class Triangles:
         self.inv_ee = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
         self.m = np.cross(n[:, None, :], self.e)  # in-plane inward edge normals
         self.centroid = (a + b + c) / 3.0
-        verts = np.stack([a, b, c], axis=1)
-        self.verts = verts
-        self.radius = np.sqrt(np.einsum("ijk,ijk->ij", verts - self.centroid[:, None], verts - self.centroid[:, None]).max(axis=1))
+        self.verts = np.stack([a, b, c], axis=1)
+        self._tree = None
 
     def __len__(self):
         return self.a.shape[0]
+
+    def tree(self):
+        """The mesh's ``WindingTree``, built on first use."""
+        if self._tree is None:
+            self._tree = WindingTree(self)
+        return self._tree
 
 
 def _closest(tri, idx, p):
@@ -183,132 +190,48 @@ def _pair_d2(tri, ids, px, py, pz):
     return np.maximum(out, 0.0)
 
 
-def _ball_d2(tri, t, centre, off):
-    """Squared distances from points centre[i] + off[k] to triangle t[i]: (T, K).
-
-    Every quantity the point-triangle distance needs is a linear form in the offset
-    (plus |off|^2), so ten of them come out of one matrix product.
-    """
-    s = tri.verts[t]  # (T, 3, 3): edge start vertices
-    cs = centre[:, None, :] - s  # (T, 3, 3)
-    m, e = tri.m[t], tri.e[t]
-    U = np.concatenate([m, e, 2.0 * cs, tri.n[t][:, None, :]], axis=1)  # (T, 10, 3)
-    C = np.concatenate([np.einsum("tij,tij->ti", m, cs), np.einsum("tij,tij->ti", e, cs),
-                        np.einsum("tij,tij->ti", cs, cs), np.einsum("tj,tj->t", tri.n[t], cs[:, 0])[:, None]],
-                       axis=1)  # (T, 10)
-    L = (U.reshape(-1, 3) @ off.T).reshape(U.shape[0], 10, -1)  # one GEMM: (T, 10, K)
-    L += C[:, :, None]
-    L[:, 6:9] += np.einsum("kj,kj->k", off, off)[None, None, :]
-    inside = (L[:, 0] >= 0) & (L[:, 1] >= 0) & (L[:, 2] >= 0)
-    inside &= ~tri.flat[t][:, None]
-    best = None
-    for i in range(3):
-        dot = L[:, 3 + i]
-        u = np.clip(dot * tri.inv_ee[t, i][:, None], 0.0, 1.0)
-        d = L[:, 6 + i] - u * (2.0 * dot - u * tri.ee[t, i][:, None])
-        best = d if best is None else np.minimum(best, d)
-    h = L[:, 9]
-    face = h * h * tri.inv_nn[t][:, None]
-    np.minimum(best, face, out=face)
-    return np.maximum(np.where(inside, face, best), 0.0)
-
-
 class _Scatter:
     """Keeps, per voxel, the nearest candidate triangle: (float32 d2 bits << 32) | triangle."""
 
     def __init__(self, size):
         self.key = np.full(size, np.iinfo(np.uint64).max, dtype=np.uint64)
+        self.lock = threading.Lock()  # np.minimum.at is not safe against concurrent writers
 
     def add(self, flat, d2, tri_ids):
         bits = d2.astype(np.float32).view(np.uint32).astype(np.uint64)
-        np.minimum.at(self.key, flat, (bits << np.uint64(32)) | tri_ids.astype(np.uint64))
+        keys = (bits << np.uint64(32)) | tri_ids.astype(np.uint64)
+        with self.lock:
+            np.minimum.at(self.key, flat, keys)
 
     def nearest(self):
         hit = self.key != np.iinfo(np.uint64).max
         return hit, (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64)
 
 
-def _ball_offsets(r):
-    """Integer offsets (K, 3) within radius r (voxels), as (z, y, x)."""
-    k = int(np.ceil(r))
-    g = np.arange(-k, k + 1)
-    z, y, x = np.meshgrid(g, g, g, indexing="ij")
-    keep = z * z + y * y + x * x <= r * r
-    return np.stack([z[keep], y[keep], x[keep]], axis=1)
+def _visit(tri, f, grid, band, scatter):
+    """Every voxel within ``band`` of the mesh, with candidate triangles, into ``scatter``.
 
-
-def _visit_small(tri, ids, grid, band, scatter, chunk_pairs=100_000):
-    """Triangles whose circumradius is at most ``band``: a ball of voxels around each.
-
-    The ball (radius band + circumradius + half a voxel diagonal, around the voxel
-    nearest the centroid) holds every voxel within band of the triangle.
+    The candidates are the triangles whose face, edge or vertex region holds the voxel
+    (``core.voronoi``): one of them is the nearest.
     """
     h = grid.spacing[0]
-    shape = np.array(grid.shape)
-    strides = np.array([shape[1] * shape[2], shape[2], 1])
-    lock = threading.Lock()
-    radius_bins = np.ceil(tri.radius[ids] / h * 2) / 2  # half-voxel buckets
-    for rb in np.unique(radius_bins):
-        sel = ids[radius_bins == rb]
-        off = _ball_offsets((band / h) + rb + np.sqrt(3) / 2)
-        k = int(np.abs(off).max())
-        off_flat = off @ strides
-        off_xyz = (off[:, ::-1] * h)[None]  # (1, K, 3) world offsets
-        step = max(1, chunk_pairs // off.shape[0])
+    origin = grid.origin[::-1]
+    P = (tri.verts - origin) / h  # index units, (x, y, z)
+    R = band / h
+    groups = [voronoi.face_regions(tri, P, R), voronoi.edge_regions(tri, f, P, R),
+              *voronoi.vertex_regions(tri, f, P, R)]
+    nx = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])[::-1]  # x, y, z strides
 
-        def one(i0):  # runs to completion inside this loop iteration
-            t = sel[i0:i0 + step]
-            centre = np.rint(grid.world_to_index(tri.centroid[t])).astype(np.int64)  # (T, 3) zyx
-            d2 = _ball_d2(tri, t, grid.index_to_world(centre), off_xyz[0])
-            ok = d2 <= band * band
-            edge = np.any((centre - k < 0) | (centre + k >= shape), axis=1)
-            if edge.any():  # balls that cross the grid's border
-                vox = centre[edge][:, None, :] + off[None]
-                ok[edge] &= np.all((vox >= 0) & (vox < shape), axis=2)
-            flat = (centre @ strides)[:, None] + off_flat[None, :]
-            with lock:  # np.minimum.at is not safe against concurrent writers
-                scatter.add(flat[ok], d2[ok], np.broadcast_to(t[:, None], ok.shape)[ok])
+    def run(job, reg):
+        rows, xyz = job()
+        t = reg.tri[rows]
+        w = origin + h * xyz
+        d2 = _pair_d2(tri, t, w[:, 0], w[:, 1], w[:, 2])
+        ok = d2 <= band * band
+        scatter.add(xyz[ok] @ nx, d2[ok], t[ok])
 
-        map_chunks(one, range(0, sel.size, step))
-
-
-def _visit_large(tri, ids, grid, band, scatter):
-    """Large triangles: the slab of voxels within band of the plane, over their bbox."""
-    h = grid.spacing[0]
-    shape = np.array(grid.shape)
-    lock = threading.Lock()
-
-    def one(t):
-        lo = np.floor(grid.world_to_index(tri.verts[t].min(axis=0) - band)).astype(np.int64)
-        hi = np.ceil(grid.world_to_index(tri.verts[t].max(axis=0) + band)).astype(np.int64)
-        lo, hi = np.maximum(lo, 0), np.minimum(hi, shape - 1)
-        nz = tri.n[t][::-1] / np.sqrt(max(np.dot(tri.n[t], tri.n[t]), 1e-300))  # zyx unit normal
-        ax = int(np.argmax(np.abs(nz)))  # the axis the plane is most across
-        others = [i for i in range(3) if i != ax]
-        u = np.arange(lo[others[0]], hi[others[0]] + 1)
-        v = np.arange(lo[others[1]], hi[others[1]] + 1)
-        half = band / (h * abs(nz[ax])) + 1.0
-        L = int(np.ceil(2 * half)) + 1
-        U, V = np.meshgrid(u, v, indexing="ij")
-        # Plane height along ax at each column, in index units.
-        c_idx = grid.world_to_index(tri.a[t])
-        wc = c_idx[ax] - (nz[others[0]] * (U - c_idx[others[0]]) + nz[others[1]] * (V - c_idx[others[1]])) / nz[ax]
-        start = np.floor(wc - half).astype(np.int64)
-        W = start[..., None] + np.arange(L)
-        vox = np.empty(W.shape + (3,), dtype=np.int64)
-        vox[..., ax] = W
-        vox[..., others[0]] = U[..., None]
-        vox[..., others[1]] = V[..., None]
-        vox = vox.reshape(1, -1, 3)
-        ok = np.all((vox >= lo) & (vox <= hi), axis=2)
-        w = grid.index_to_world(vox)
-        d2 = _pair_d2(tri, np.array([[t]]), w[..., 0], w[..., 1], w[..., 2])
-        ok &= d2 <= band * band
-        flat = np.ravel_multi_index(tuple(vox[ok].T), grid.shape)
-        with lock:
-            scatter.add(flat, d2[ok], np.full(int(ok.sum()), t))
-
-    map_chunks(one, ids)
+    jobs = [(job, reg) for reg in groups for job in voronoi.scan(reg, grid.shape[::-1])]
+    map_chunks(lambda jr: run(*jr), jobs)
 
 
 # ----------------------------------------------------------------------- sign
@@ -364,7 +287,8 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     interior would otherwise see +-2 pi from it; its principal value is 0), or -1.
     Exact sum of solid angles for small meshes; for larger ones, triangle clusters far
     from a point (distance > 2 cluster radii) contribute their dipole term
-    (Barill et al., "Fast winding numbers for soups and clouds", SIGGRAPH 2018).
+    (Barill et al., "Fast winding numbers for soups and clouds", SIGGRAPH 2018), over a
+    tree of clusters (``WindingTree``, built once per ``Triangles``).
     """
     x = np.asarray(points, dtype=np.float64)
     m = len(tri)
@@ -381,45 +305,77 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
 
         map_chunks(exact, range(0, x.shape[0], step))
         return out / (4 * np.pi)
-    # Clusters: cells of a coarse grid over the centroids, about 16 triangles each.
-    cen = tri.centroid
-    lo, hi = cen.min(axis=0), cen.max(axis=0)
-    nb = max(1, int(np.ceil((m / 16) ** (1 / 3))))
-    cell = np.minimum(((cen - lo) / np.maximum(hi - lo, 1e-300) * nb).astype(np.int64), nb - 1)
-    cid = np.ravel_multi_index(tuple(cell.T), (nb, nb, nb))
-    order = np.argsort(cid, kind="stable")
-    cid_sorted = cid[order]
-    starts = np.flatnonzero(np.r_[True, cid_sorted[1:] != cid_sorted[:-1]])
-    groups = np.split(order, starts[1:])
-    area_n = 0.5 * tri.n
-    centres, moments, radii = [], [], []
-    for g in groups:
-        w = np.sqrt(np.einsum("ij,ij->i", area_n[g], area_n[g])) + 1e-300
-        c = (cen[g] * w[:, None]).sum(axis=0) / w.sum()
-        centres.append(c)
-        moments.append(area_n[g].sum(axis=0))
-        radii.append(np.max(np.linalg.norm(cen[g] - c, axis=1) + tri.radius[g]))
-    centres, moments, radii = np.array(centres), np.array(moments), np.array(radii)
-    step = max(1, 1_000_000 // len(groups))
+    tree = tri.tree()
+    step = 4096
 
     def clustered(i):
-        xs = x[i:i + step]
-        r = centres[None, :, :] - xs[:, None, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", r, r))
-        far = dist > 2 * radii[None, :]
-        dip = np.einsum("ijk,jk->ij", r, moments) / np.where(far, dist ** 3, 1.0)
-        acc = np.where(far, dip, 0.0).sum(axis=1)
-        exs = ex[i:i + step]
-        for j, g in enumerate(groups):
-            near = np.flatnonzero(~far[:, j])
-            if near.size:
-                om = solid_angle(tri, g[None, :], xs[near, None, :])
-                om[g[None, :] == exs[near, None]] = 0.0
-                acc[near] += om.sum(axis=1)
-        out[i:i + step] = acc
+        out[i:i + step] = tree.solid_angle_sum(tri, x[i:i + step], ex[i:i + step])
 
     map_chunks(clustered, range(0, x.shape[0], step))
     return out / (4 * np.pi)
+
+
+class WindingTree:
+    """Triangle clusters for fast winding numbers: a balanced kd-tree over the centroids
+    (each node split at its median along its longest side, down to ``leaf`` triangles),
+    kept every ``step`` levels, so a node has 2**step children. Each cluster keeps its
+    area-weighted centre, its summed area vector (the dipole moment) and the distance
+    from the centre to its farthest vertex."""
+
+    def __init__(self, tri, leaf=4, step=2):
+        m = len(tri)
+        cen = tri.centroid
+        perm = np.arange(m)
+        depth = int(np.ceil(np.log2(max(m / leaf, 1))))
+        for level in range(depth):  # a level of the tree per pass, all nodes at once
+            bounds = self._bounds(level, m)
+            node = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+            c = cen[perm]
+            side = np.maximum.reduceat(c, bounds[:-1]) - np.minimum.reduceat(c, bounds[:-1])
+            perm = perm[np.lexsort((c[np.arange(m), np.argmax(side, axis=1)[node]], node))]
+        self.perm, self.m = perm, m
+        area = 0.5 * tri.n[perm]
+        w = np.sqrt(np.einsum("ij,ij->i", area, area)) + 1e-300
+        self.levels = []
+        for level in range(depth % step, depth + 1, step):
+            bounds = self._bounds(level, m)
+            node = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+            C = np.add.reduceat(w[:, None] * cen[perm], bounds[:-1]) / np.add.reduceat(w, bounds[:-1])[:, None]
+            reach = np.linalg.norm(tri.verts[perm] - C[node][:, None], axis=2).max(axis=1)
+            self.levels.append((level, bounds, C, np.add.reduceat(area, bounds[:-1]),
+                                np.maximum.reduceat(reach, bounds[:-1])))
+
+    @staticmethod
+    def _bounds(level, m):
+        """Node ranges in the permutation at a level: 2**level near-equal runs."""
+        n = min(1 << level, m)
+        return (np.arange(n + 1) * m) // n
+
+    def solid_angle_sum(self, tri, x, exclude):
+        """Sum of the solid angles of all triangles seen from each point (k, 3)."""
+        k = x.shape[0]
+        acc = np.zeros(k)
+        n0 = self.levels[0][1].size - 1
+        pt, node = np.repeat(np.arange(k), n0), np.tile(np.arange(n0), k)
+        for i, (level, bounds, C, area, reach) in enumerate(self.levels):
+            r = C[node] - x[pt]
+            dist = np.sqrt(np.einsum("ij,ij->i", r, r))
+            far = dist > 2.0 * reach[node]
+            dip = np.einsum("ij,ij->i", r[far], area[node[far]]) / dist[far] ** 3
+            acc += np.bincount(pt[far], weights=dip, minlength=k)
+            pt, node = pt[~far], node[~far]
+            if i + 1 < len(self.levels):
+                fan = 1 << (self.levels[i + 1][0] - level)
+                node = (node[:, None] * fan + np.arange(fan)).ravel()
+                pt = np.repeat(pt, fan)
+        size = np.diff(bounds)
+        width = int(size.max())
+        t = bounds[node][:, None] + np.arange(width)
+        keep = (np.arange(width) < size[node][:, None]).ravel()
+        t, pt = self.perm[t.ravel()[keep]], np.repeat(pt, width)[keep]
+        om = solid_angle(tri, t, x[pt])
+        om[t == exclude[pt]] = 0.0
+        return acc + np.bincount(pt, weights=om, minlength=k)
 
 
 _CLUSTER_ABOVE = 256  # faces; see _centroid_winding
@@ -435,8 +391,8 @@ def _centroid_winding(tri):
     own = np.arange(m)
     # Clustered (fast) winding numbers even for small meshes: these values only meet
     # thresholds (|w| > 1/2 for the side, a change of 1/4 for a cut), and the dipole far
-    # field stays within a few hundredths of the exact sum (Suzanne: 0.012, the pawn: 0.024,
-    # the same cut triangles), at a third of the cost.
+    # field stays within 0.06 of the exact sum (teapot 0.052, Spot 0.053, Suzanne 0.028,
+    # the pawn 0.058), flagging the same cut triangles on all of them (84 on the teapot).
     wc = winding_number(tri, tri.centroid, exclude=own, exact_below=_CLUSTER_ABOVE)
     if np.all(np.abs(np.abs(wc) - 0.5) < 0.1):
         # Every centroid sits on a clean, closed surface (w = +-1/2): no part overlaps
@@ -539,10 +495,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     grid = Grid(np.zeros(shp, np.float32), grid0.spacing, grid0.origin)
     tri = Triangles(v, f)
     scatter = _Scatter(nvox)
-    ids = np.arange(len(tri))
-    small = tri.radius <= band
-    _visit_small(tri, ids[small], grid, band, scatter)
-    _visit_large(tri, ids[~small], grid, band, scatter)
+    _visit(tri, f, grid, band, scatter)
     hit, near_tri = scatter.nearest()
     flat = np.flatnonzero(hit)
     t = near_tri[flat]

@@ -136,7 +136,7 @@ def test_overlapping_parts_union_and_agree_with_the_winding_number():
     g = mesh_distance_field(v, f, 0.05, 0.15)
     p = world_points(g)
     d = g.values.ravel()
-    w = winding_number(Triangles(v, f), p)
+    w = winding_number(Triangles(v, f), p, exact_below=10**9)
     # Away from the surface w is clearly 0, 1 or 2 (voxels exactly on it have d = 0).
     sure = (np.abs(np.abs(w) - 0.5) > 0.2) & (d != 0)
     assert np.all((d[sure] < 0) == (np.abs(w[sure]) > 0.5))
@@ -151,7 +151,7 @@ def test_teapot_sign_agrees_with_the_winding_number():
     inband = np.abs(d) < 0.36 * (1 - 1e-6)
     rng = np.random.default_rng(1)
     s = rng.choice(np.flatnonzero(inband & (np.abs(d) > 0.06)), 400, replace=False)
-    w = winding_number(Triangles(v, f), p[s])
+    w = winding_number(Triangles(v, f), p[s], exact_below=10**9)
     clear = np.abs(np.abs(w) - 0.5) > 0.1
     assert clear.mean() > 0.8
     agree = (d[s][clear] < 0) == (np.abs(w[clear]) > 0.5)
@@ -224,3 +224,19 @@ def test_mesh_files_in_every_supported_format(tmp_path):
         assert rf.shape == f.shape
         np.testing.assert_allclose(np.sort(tri.reshape(-1, 3), axis=0), np.sort(v[f].reshape(-1, 3), axis=0),
                                    atol=1e-5)  # same triangles (STL stores float32, unwelded)
+
+
+def test_fast_winding_numbers_stay_near_the_exact_sum():
+    v, f = icosphere(4, 0.8)  # 5120 faces: the tree of clusters
+    tri = Triangles(v, f)
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-1.2, 1.2, (3000, 3))
+    r = np.linalg.norm(p, axis=1)
+    p = p[np.abs(r - 0.8) > 0.02]
+    w = winding_number(tri, p)
+    np.testing.assert_allclose(w, np.linalg.norm(p, axis=1) < 0.8, atol=0.06)
+    v, f = read_mesh(dataset("meshes", "utah_teapot.obj"))  # open: w takes any value
+    tri = Triangles(v, f)
+    q = np.r_[rng.uniform(v.min(axis=0), v.max(axis=0), (500, 3)), tri.centroid[::20]]
+    ex = np.r_[np.full(500, -1), np.arange(len(f))[::20]]
+    np.testing.assert_allclose(winding_number(tri, q, ex), winding_number(tri, q, ex, exact_below=10**9), atol=0.06)

@@ -1,0 +1,254 @@
+"""Which voxels each face, edge and vertex of a mesh can be nearest to.
+
+The nearest point q of a mesh to a point p lies in some feature F (a face's interior, an
+edge, a vertex). Every triangle t containing F then has its own closest point to p on F
+too (q is in t and nothing in t is closer), so p lies in
+
+    region(F) = {p : |p - F| <= band, and each triangle containing F has its closest
+                 point to p on F},
+
+an intersection of the half-spaces bounding those triangles' Voronoi regions (Ericson,
+"Real-Time Collision Detection", 5.1.5):
+
+* face: the prism over the triangle, |h| <= band (its three side planes and two caps);
+* edge AB: the slab between the planes through A and B normal to AB, outside each
+  adjacent triangle ((p - A) . m <= 0, m its in-plane inward normal), within a cylinder;
+* vertex V: (p - V) . (W - V) <= 0 for every neighbour W, within a ball.
+
+Dropping a constraint only enlarges a region, so this stays a cover of the band on any
+mesh: a zero-area triangle adds no constraints, and an edge with more than two triangles
+keeps two of them. On a smooth surface the regions tile the band with little overlap
+(Mauch's characteristic/scan conversion), so the voxels listed grow with the band's
+volume, not with that volume times the number of triangles around each voxel.
+
+Each region is scan-converted along lattice lines of its longest axis: every line across
+its bounding box is clipped against its half-spaces and its cylinder or ball, and the
+voxels of the interval are listed with a triangle containing the feature. The distance
+to that triangle bounds the mesh's distance from above and equals it in the region of
+the nearest feature. Boundaries are widened by ``TOL`` voxels so rounding cannot drop a
+voxel lying on a region's face.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+TOL = 1e-5  # voxels
+
+
+def _unit(v, floor=0.0):
+    n = np.sqrt(np.einsum("...j,...j->...", v, v))
+    ok = n > floor
+    return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
+
+
+def cone_extent(G, tol=1e-6):
+    """Bounding box (lo, hi), each (n, 3), of {x : G[i, k] . x <= 0 for all k, |x| <= 1}.
+
+    ``G`` (n, k, 3) holds unit constraint normals (zero rows are no constraint). The
+    maximum of e . x over a convex cone cut by the unit ball is 0 or lies at e, at e
+    projected onto one constraint plane, or on the line where two planes meet (the KKT
+    cases), so those candidates, kept where feasible, give it exactly; ``tol`` accepts
+    the slightly infeasible ones rounding makes, which can only widen the box.
+    """
+    n, k, _ = G.shape
+    GT = G.transpose(0, 2, 1)
+    j, l = np.triu_indices(k, 1)
+    lines, ok = _unit(np.cross(G[:, j], G[:, l]), 1e-8)
+    lines = np.concatenate([lines, -lines], axis=1)
+    ok = np.concatenate([ok, ok], axis=1) & ((lines @ GT) <= tol).all(axis=2)
+    kept = np.where(ok[..., None], lines, 0.0)
+    hi, lo = kept.max(axis=1, initial=0.0), kept.min(axis=1, initial=0.0)
+    for a in range(3):
+        ga = G[:, :, a]
+        hi[(ga <= tol).all(axis=1), a] = 1.0  # the axis itself is in the cone
+        lo[(-ga <= tol).all(axis=1), a] = -1.0
+        e = np.zeros(3)
+        e[a] = 1.0
+        proj, pok = _unit(e - ga[..., None] * G, 1e-8)  # +-e projected onto each plane
+        dots = proj @ GT
+        up = pok & (dots <= tol).all(axis=2)
+        down = pok & (dots >= -tol).all(axis=2)
+        hi[:, a] = np.maximum(hi[:, a], np.where(up, proj[..., a], 0.0).max(axis=1, initial=0.0))
+        lo[:, a] = np.minimum(lo[:, a], np.where(down, -proj[..., a], 0.0).min(axis=1, initial=0.0))
+    return lo - 1e-6, hi + 1e-6
+
+
+class Regions:
+    """Regions of one kind: triangle per region, box, half-spaces and a round bound.
+
+    In index units (x, y, z: voxel centres at integers). ``planes`` (n, K, 4) are unit
+    normals a and offsets b of a . p <= b; ``centre``/``axis`` give a ball (axis 0) or an
+    infinite cylinder (unit axis) of radius ``radius``, or None for no round bound.
+    """
+
+    def __init__(self, tri, lo, hi, planes, centre=None, axis=None, radius=0.0):
+        self.tri, self.lo, self.hi, self.planes = tri, lo, hi, planes
+        self.centre, self.axis, self.radius = centre, axis, radius
+
+    def __len__(self):
+        return self.tri.size
+
+
+def face_regions(tri, P, R):
+    """Prisms over the non-degenerate triangles. ``P`` (m, 3, 3) index-space vertices."""
+    t = np.flatnonzero(~tri.flat)
+    n, _ = _unit(tri.n[t])
+    m, _ = _unit(tri.m[t])  # (T, 3, 3) inward in-plane edge normals
+    V = P[t]
+    side = np.concatenate([-m, -np.einsum("tij,tij->ti", m, V)[..., None]], axis=2)
+    top = np.concatenate([n, (np.einsum("tj,tj->t", n, V[:, 0]) + R)[:, None]], axis=1)
+    bottom = np.concatenate([-n, (R - np.einsum("tj,tj->t", n, V[:, 0]))[:, None]], axis=1)
+    planes = np.concatenate([side, top[:, None], bottom[:, None]], axis=1)
+    ends = np.concatenate([V + R * n[:, None], V - R * n[:, None]], axis=1)
+    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes)
+
+
+def edge_regions(tri, f, P, R):
+    """Wedges around the edges: two adjacent non-degenerate triangles bound each."""
+    m = len(tri)
+    i0 = np.repeat(np.arange(3)[None], m, 0).ravel()
+    t = np.repeat(np.arange(m), 3)
+    a, b = f[t, i0], f[t, (i0 + 1) % 3]
+    key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
+    order = np.lexsort((tri.flat[t], key))  # per edge, non-degenerate triangles first
+    key, t, i0 = key[order], t[order], i0[order]
+    first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    second = np.minimum(first + 1, key.size - 1)
+    second = np.where(key[second] == key[first], second, first)  # a boundary edge has one
+    t1, e1 = t[first], i0[first]
+    A, B = P[t1, e1], P[t1, (e1 + 1) % 3]
+    d, keep = _unit(B - A, 1e-9)  # zero-length edges are their vertices'
+    mm = np.zeros((first.size, 2, 3))
+    for j, occ in enumerate((first, second)):
+        ok = ~tri.flat[t[occ]] & ((j == 0) | (occ != first))
+        mm[ok, j] = _unit(tri.m[t[occ][ok], i0[occ][ok]])[0]
+    mm, d, A, B, t1 = mm[keep], d[keep], A[keep], B[keep], t1[keep]
+    G = np.concatenate([d[:, None], -d[:, None], mm], axis=1)
+    lo, hi = cone_extent(G)
+    ab = np.stack([A, B], axis=1)
+    planes = np.concatenate([
+        np.concatenate([-d, -np.einsum("ij,ij->i", d, A)[:, None]], axis=1)[:, None],
+        np.concatenate([d, np.einsum("ij,ij->i", d, B)[:, None]], axis=1)[:, None],
+        np.concatenate([mm, np.einsum("ikj,ij->ik", mm, A)[..., None]], axis=2)], axis=1)
+    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, A, d, R)
+
+
+def vertex_regions(tri, f, P, R):
+    """Cones at the vertices, bounded by the edges of their non-degenerate triangles."""
+    m = len(tri)
+    t = np.repeat(np.arange(m), 3)
+    i0 = np.tile(np.arange(3), m)
+    vid = f[t, i0]
+    # One triangle per vertex, and the vertex's index-space position.
+    vids, at = np.unique(vid, return_index=True)
+    owner, pos = t[at], P[t[at], i0[at]]
+    # Constraints: (V, W) for each neighbour W through a non-degenerate triangle, once.
+    good = ~tri.flat[t]
+    src = np.concatenate([np.stack([vid, t, (i0 + j) % 3], axis=1)[good] for j in (1, 2)])
+    key = src[:, 0] * (int(f.max()) + 1) + f[src[:, 1], src[:, 2]]
+    src = src[np.unique(key, return_index=True)[1]]  # sorted by vertex
+    slot = np.searchsorted(vids, src[:, 0])
+    g, ok = _unit(P[src[:, 1], src[:, 2]] - pos[slot], 1e-9)
+    slot, g = slot[ok], g[ok]
+    deg = np.bincount(slot, minlength=vids.size)
+    out = []
+    width = np.maximum(deg, 1)
+    start = np.r_[0, np.cumsum(deg)[:-1]]
+    rank = np.arange(slot.size) - start[slot]
+    for w in np.unique(width):
+        sel = np.flatnonzero(width == w)
+        G = np.zeros((sel.size, int(w), 3))
+        where = np.full(vids.size, -1)
+        where[sel] = np.arange(sel.size)
+        mine = where[slot] >= 0
+        G[where[slot[mine]], rank[mine]] = g[mine]
+        lo, hi = cone_extent(G)
+        V = pos[sel]
+        planes = np.concatenate([G, np.einsum("nkj,nj->nk", G, V)[..., None]], axis=2)
+        out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, V, np.zeros_like(V), R))
+    return out
+
+
+def scan(reg, shape_xyz, max_voxels=1 << 21):
+    """Split the regions into jobs whose boxes hold about ``max_voxels`` voxels at most.
+
+    Returns callables; each returns (region row, xyz) of the voxels inside its regions.
+    A region is cut into lattice lines along the longest axis of its box, and each line
+    is clipped against the half-spaces (a . p <= b) and the ball or cylinder. A region
+    whose box alone is larger is cut into slabs, so memory stays bounded.
+    """
+    size = np.asarray(shape_xyz)
+    ilo = np.maximum(np.ceil(reg.lo - TOL), 0).astype(np.int64)
+    ihi = np.minimum(np.floor(reg.hi + TOL), size - 1).astype(np.int64)
+    ext = ihi - ilo + 1
+    live = np.flatnonzero((ext > 0).all(axis=1))
+    longest = np.argmax(ext[live], axis=1)
+    jobs = []
+    for ax in range(3):
+        rows = live[longest == ax]
+        if rows.size == 0:
+            continue
+        u, v = [i for i in range(3) if i != ax]
+        slab = ext[rows, v] * ext[rows, ax]  # box voxels per lattice plane across u
+        width = np.clip(max_voxels // slab, 1, ext[rows, u])  # lattice planes per piece
+        pieces = -(-ext[rows, u] // width)
+        rep = np.repeat(np.arange(rows.size), pieces)
+        k = np.arange(rep.size) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        lo, hi = ilo[rows[rep]], ihi[rows[rep]]
+        lo[:, u] += k * width[rep]
+        hi[:, u] = np.minimum(lo[:, u] + width[rep] - 1, hi[:, u])
+        csum = np.cumsum((hi[:, u] - lo[:, u] + 1) * slab[rep])
+        for part in np.split(np.arange(rep.size), np.searchsorted(csum, np.arange(max_voxels, csum[-1], max_voxels))):
+            if part.size:
+                jobs.append(lambda p=part, r=rows[rep], lo=lo, hi=hi, ax=ax, u=u, v=v:
+                            _scan_lines(reg, r[p], lo[p], hi[p], ax, u, v))
+    return jobs
+
+
+def _scan_lines(reg, rows, ilo, ihi, ax, u, v):
+    """Voxels of regions ``rows`` within the boxes ilo..ihi (one row each)."""
+    nu, nv = ihi[:, u] - ilo[:, u] + 1, ihi[:, v] - ilo[:, v] + 1
+    count = nu * nv
+    rep = np.repeat(np.arange(rows.size), count)
+    k = np.arange(rep.size) - np.repeat(np.cumsum(count) - count, count)
+    cu = ilo[rep, u] + k // nv[rep]
+    cv = ilo[rep, v] + k % nv[rep]
+    r = rows[rep]
+    s0 = ilo[rep, ax].astype(np.float64)
+    s1 = ihi[rep, ax].astype(np.float64)
+    pl = reg.planes
+    for j in range(pl.shape[1]):
+        a = pl[r, j]
+        alpha = a[:, ax]
+        rhs = a[:, 3] + TOL - a[:, u] * cu - a[:, v] * cv
+        pos, neg = alpha > 1e-12, alpha < -1e-12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rhs / alpha
+        s1 = np.where(pos, np.minimum(s1, bound), s1)
+        s0 = np.where(neg, np.maximum(s0, bound), s0)
+        s1 = np.where(~pos & ~neg & (rhs < 0), -np.inf, s1)
+    if reg.centre is not None:
+        c, d = reg.centre[r], reg.axis[r]
+        w = np.empty((r.size, 3))
+        w[:, ax] = -c[:, ax]
+        w[:, u] = cu - c[:, u]
+        w[:, v] = cv - c[:, v]
+        dw = np.einsum("ij,ij->i", d, w)
+        A = 1.0 - d[:, ax] ** 2
+        B = w[:, ax] - dw * d[:, ax]
+        C = np.einsum("ij,ij->i", w, w) - dw * dw - (reg.radius + TOL) ** 2
+        line = A > 1e-12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(np.maximum(B * B - A * C, 0.0))
+            s0 = np.where(line, np.maximum(s0, (-B - root) / A), s0)
+            s1 = np.where(line, np.minimum(s1, (-B + root) / A), s1)
+        s1 = np.where((line & (B * B - A * C < 0)) | (~line & (C > 0)), -np.inf, s1)
+    i0 = np.ceil(s0 - 1e-9)
+    n = np.floor(s1 + 1e-9) - i0 + 1
+    n = np.where(np.isfinite(n), np.maximum(n, 0), 0).astype(np.int64)
+    rep2 = np.repeat(np.arange(r.size), n)
+    xyz = np.empty((rep2.size, 3), dtype=np.int64)
+    xyz[:, ax] = i0.astype(np.int64)[rep2] + (np.arange(rep2.size) - np.repeat(np.cumsum(n) - n, n))
+    xyz[:, u] = cu[rep2]
+    xyz[:, v] = cv[rep2]
+    return r[rep2], xyz

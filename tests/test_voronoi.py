@@ -1,0 +1,138 @@
+"""Feature regions: they must cover every voxel of the band, on any mesh."""
+import numpy as np
+import pytest
+from conftest import dataset
+
+from core.mesh import Triangles, _pair_d2, check_mesh, mesh_distance_field
+from core.shapes import box_mesh, icosphere
+from core.voronoi import cone_extent, edge_regions, face_regions, scan, vertex_regions
+from core.io import read_mesh
+from core.parallel import map_chunks
+
+
+def brute_all(v, f, g):
+    """Distance of every voxel of g to the nearest triangle, over all triangles."""
+    tri = Triangles(*check_mesh(v, f))
+    p = g.index_to_world(np.indices(g.shape).reshape(3, -1).T)
+    ids = np.arange(len(tri))[:, None]
+    parts = map_chunks(lambda q: _pair_d2(tri, ids, q[None, :, 0], q[None, :, 1], q[None, :, 2]).min(axis=0),
+                       np.array_split(p, max(1, len(p) // 2000)))
+    return np.sqrt(np.concatenate(parts))
+
+
+def grid_plane(n=10, z=None):
+    xs = np.linspace(0, 1, n + 1)
+    X, Y = np.meshgrid(xs, xs)
+    v = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size) if z is None else z(X.ravel(), Y.ravel())]
+    a = (np.arange(n)[:, None] * (n + 1) + np.arange(n)[None]).ravel()
+    f = np.r_[np.c_[a, a + 1, a + n + 2], np.c_[a, a + n + 2, a + n + 1]]
+    return v, f
+
+
+def rotation(seed):
+    return np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))[0]
+
+
+def hard_meshes():
+    rng = np.random.default_rng(0)
+    v_ico, f_ico = icosphere(2, 0.7)
+    vb, fb = box_mesh((1.0, 0.6, 0.8))
+    v_flat, f_flat = grid_plane()
+    n = 40
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    v_fan = np.r_[[[0, 0, 0.3]], np.c_[np.cos(ang), np.sin(ang), np.zeros(n)]]
+    f_fan = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
+    return {
+        "triangle soup": (rng.uniform(-1, 1, (60, 3)), rng.integers(0, 60, (20, 3)), 0.06, 0.3),
+        # Vertices on voxel centres, coplanar neighbours: vertex regions are lines, edge
+        # regions planes, covered only by the closed boundaries of the face prisms.
+        "flat grid on the lattice": (v_flat, f_flat, 0.05, 0.25),
+        "nearly flat grid": (*grid_plane(z=lambda x, y: 1e-9 * np.sin(37 * x + 11 * y)), 0.05, 0.25),
+        "rotated flat grid": (v_flat @ rotation(1).T, f_flat, 0.05, 0.25),
+        "box on the lattice": (vb, fb, 0.05, 0.3),
+        "rotated box": (vb @ rotation(2).T, fb, 0.04, 0.3),
+        "three triangles on one edge": (np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0.5], [-0.5, 0.8, 0.5],
+                                                  [-0.5, -0.8, 0.5]], float),
+                                        np.array([[0, 1, 2], [0, 1, 3], [1, 0, 4]]), 0.05, 0.4),
+        "unwelded sphere": (v_ico[f_ico.ravel()], np.arange(f_ico.size).reshape(-1, 3), 0.05, 0.3),
+        "degenerate triangles mixed in": (np.r_[v_ico, [[0, 0, 0], [0.5, 0.5, 0.5], [1, 1, 1]]],
+                                          np.r_[f_ico, [[0, 0, 1], [2, 3, 3], [5, 5, 5]],
+                                                [[len(v_ico), len(v_ico) + 1, len(v_ico) + 2]]], 0.05, 0.3),
+        "fan around a degree-40 vertex": (v_fan, f_fan, 0.05, 0.3),
+        "flat open fan": (v_fan * [1, 1, 0], f_fan, 0.05, 0.3),
+        "slivers": (np.array([[0, 0, 0], [1, 1, 1], [1, 1, 1.0001], [0, 1, 0], [1e-7, 1, 0], [0.5, 0.5, 0.5]]),
+                    np.array([[0, 1, 2], [3, 4, 5], [0, 3, 1]]), 0.04, 0.2),
+    }
+
+
+@pytest.mark.parametrize("name", list(hard_meshes()))
+def test_regions_cover_the_whole_band(name):
+    v, f, h, band = hard_meshes()[name]
+    g = mesh_distance_field(v, f, h, band, signed=False)
+    d = g.values.ravel().astype(np.float64)
+    truth = brute_all(v, f, g)
+    inband = truth <= band
+    assert inband.sum() > 1000
+    np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-6 * h)
+    assert np.all(d[~inband] == np.float32(band))
+
+
+def test_regions_cover_the_band_of_the_teapot():
+    v, f = read_mesh(dataset("meshes", "utah_teapot.obj"))
+    g = mesh_distance_field(v, f, 0.4, 1.2, signed=False)  # open, self-intersecting
+    d = g.values.ravel().astype(np.float64)
+    truth = brute_all(v, f, g)
+    inband = truth <= 1.2
+    np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-7)
+
+
+def sample_cone(G, n=20000, seed=0):
+    """Unit vectors satisfying G . x <= 0, by rejection from the sphere."""
+    x = np.random.default_rng(seed).normal(size=(n, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    return x[(x @ G.T <= 0).all(axis=1)]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_cone_extent_bounds_the_cone_tightly(seed):
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(1, 6))
+    axis = rng.normal(size=3)
+    # Constraints leaning against a random axis, so the cone is neither empty nor all.
+    G = rng.normal(size=(k, 3)) - (0.5 + rng.uniform()) * axis / np.linalg.norm(axis)
+    G /= np.linalg.norm(G, axis=1, keepdims=True)
+    lo, hi = cone_extent(G[None])
+    x = sample_cone(G, seed=seed)
+    if len(x) < 50:
+        pytest.skip("cone too thin to sample")
+    # The cone cut by the unit ball holds its apex, 0, and the sampled unit vectors.
+    low, high = np.minimum(x.min(axis=0), 0), np.maximum(x.max(axis=0), 0)
+    assert np.all(low >= lo[0] - 1e-9) and np.all(high <= hi[0] + 1e-9)
+    # Tight: the sampled extremes come close to the box (dense sampling of a 2-sphere).
+    np.testing.assert_allclose(np.r_[low, high], np.r_[lo[0], hi[0]], atol=0.08)
+
+
+def test_cone_extent_of_degenerate_cones():
+    z = np.array([0.0, 0.0, 1.0])
+    lo, hi = cone_extent(np.zeros((1, 3, 3)))  # no constraint: the whole ball
+    np.testing.assert_allclose(np.r_[lo[0], hi[0]], [-1, -1, -1, 1, 1, 1], atol=1e-5)
+    ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 6, endpoint=False)])
+    lo, hi = cone_extent(ring[None])  # neighbours all around in a plane: the normal line
+    np.testing.assert_allclose(np.r_[lo[0], hi[0]], [0, 0, -1, 0, 0, 1], atol=1e-5)
+    lo, hi = cone_extent(np.array([[z, -z, [1.0, 0, 0]]]))  # a half-disc in the xy-plane
+    np.testing.assert_allclose(np.r_[lo[0], hi[0]], [-1, -1, 0, 0, 1, 0], atol=1e-5)
+
+
+def test_cutting_big_regions_into_slabs_lists_the_same_voxels():
+    v, f = icosphere(1, 0.8)
+    tri = Triangles(v, f)
+    P = (tri.verts + 1.0) / 0.05
+    shape = (41, 41, 41)
+    for reg in [face_regions(tri, P, 4.0), edge_regions(tri, f, P, 4.0), *vertex_regions(tri, f, P, 4.0)]:
+        def voxels(jobs):
+            got = [job() for job in jobs]
+            return np.unique(np.concatenate([reg.tri[r] * 10**6 + xyz @ [1, 41, 41 * 41] for r, xyz in got]))
+        one = voxels(scan(reg, shape))
+        many = scan(reg, shape, max_voxels=8)
+        assert len(many) > len(reg)  # regions really were cut
+        np.testing.assert_array_equal(voxels(many), one)
