@@ -119,36 +119,37 @@ class Triangles:
 
 
 def _closest(tri, idx, p):
-    """Exact squared distance, closest point and region from points p (k, 3) to triangles idx.
-
-    Region codes: 0 face, 1..3 edge i-1 (vertex i-1 to i), 4..6 vertex i-4.
-    """
-    verts = tri.verts[idx]
-    best_d = np.full(len(idx), np.inf)
-    best_q = np.zeros_like(p)
+    """Exact squared distance, offset p - q from the closest point q, and its region, from
+    points p (k, 3) to triangles idx. Region codes: 0 face, 1..3 edge i-1 (vertex i-1 to
+    i), 4..6 vertex i-4. Written per component: the (k, 3) temporaries cost more than
+    the arithmetic."""
+    V, E, M = tri.verts[idx], tri.e[idx], tri.m[idx]
+    inv_ee = tri.inv_ee[idx]
+    px, py, pz = p[:, 0], p[:, 1], p[:, 2]
+    best = np.full(len(idx), np.inf)
+    wx = wy = wz = np.zeros(len(idx))
     region = np.zeros(len(idx), dtype=np.int8)
-    for i in range(3):
-        s = verts[:, i]
-        e = tri.e[idx, i]
-        t = np.clip(np.einsum("ij,ij->i", p - s, e) * tri.inv_ee[idx, i], 0.0, 1.0)
-        q = s + t[:, None] * e
-        d = np.einsum("ij,ij->i", p - q, p - q)
-        take = d < best_d
-        best_d = np.where(take, d, best_d)
-        best_q[take] = q[take]
-        reg = np.where(t <= 0, 4 + i, np.where(t >= 1, 4 + (i + 1) % 3, 1 + i))
-        region = np.where(take, reg, region)
-    ap = p - tri.a[idx]
     inside = ~tri.flat[idx]
     for i in range(3):
-        inside &= np.einsum("ij,ij->i", p - verts[:, i], tri.m[idx, i]) >= 0
-    h = np.einsum("ij,ij->i", ap, tri.n[idx])
-    face_d = h * h * tri.inv_nn[idx]
-    use = inside & (face_d <= best_d)
-    best_d = np.where(use, face_d, best_d)
-    best_q[use] = p[use] - (h * tri.inv_nn[idx])[use, None] * tri.n[idx][use]
-    region = np.where(use, 0, region)
-    return best_d, best_q, region
+        sx, sy, sz = px - V[:, i, 0], py - V[:, i, 1], pz - V[:, i, 2]
+        inside &= sx * M[:, i, 0] + sy * M[:, i, 1] + sz * M[:, i, 2] >= 0
+        ex, ey, ez = E[:, i, 0], E[:, i, 1], E[:, i, 2]
+        t = np.clip((sx * ex + sy * ey + sz * ez) * inv_ee[:, i], 0.0, 1.0)
+        dx, dy, dz = sx - t * ex, sy - t * ey, sz - t * ez
+        d = dx * dx + dy * dy + dz * dz
+        take = d < best
+        best = np.where(take, d, best)
+        wx, wy, wz = np.where(take, dx, wx), np.where(take, dy, wy), np.where(take, dz, wz)
+        reg = np.where(t <= 0, 4 + i, np.where(t >= 1, 4 + (i + 1) % 3, 1 + i)).astype(np.int8)
+        region = np.where(take, reg, region)
+    n = tri.n[idx]
+    h = (px - V[:, 0, 0]) * n[:, 0] + (py - V[:, 0, 1]) * n[:, 1] + (pz - V[:, 0, 2]) * n[:, 2]
+    hn = h * tri.inv_nn[idx]
+    use = inside & (h * hn <= best)
+    best = np.where(use, h * hn, best)
+    w = np.stack([np.where(use, hn * n[:, 0], wx), np.where(use, hn * n[:, 1], wy),
+                  np.where(use, hn * n[:, 2], wz)], axis=1)
+    return best, w, np.where(use, 0, region).astype(np.int8)
 
 
 def point_triangle_distance(points, a, b, c):
@@ -378,7 +379,7 @@ class WindingTree:
         return acc + np.bincount(pt, weights=om, minlength=k)
 
 
-_CLUSTER_ABOVE = 256  # faces; see _centroid_winding
+_CLUSTER_ABOVE = 256  # faces: above, the sign's winding numbers use the tree (see _centroid_winding)
 
 
 def _centroid_winding(tri):
@@ -406,21 +407,31 @@ def _centroid_winding(tri):
 
 
 def _propagate_sign(inside_seed, seeded):
-    """Sign of the city-block-nearest seed voxel for every voxel (ties: outside)."""
-    big = np.int64(1) << 40
-    key = np.where(seeded, inside_seed.astype(np.int64), big)
+    """Sign of the city-block-nearest seed voxel for every voxel (ties: outside).
+
+    Keys are 2 x distance + inside bit, in int32 (distances stay below 3 x 2**14 for any
+    grid that fits in memory), swept forward and back along each axis.
+    """
+    big = np.int32(1 << 30)
+    key = np.where(seeded, inside_seed.astype(np.int32), big)
+
+    def sweep(a, reverse):  # a: (n, ...) lines along axis 0
+        n = a.shape[0]
+        ramp = (2 * np.arange(n, dtype=np.int32)).reshape((n,) + (1,) * (a.ndim - 1))
+        if reverse:
+            ramp = ramp[::-1]
+        b = a - ramp
+        b = np.flip(b, 0) if reverse else b
+        np.minimum.accumulate(b, axis=0, out=b)
+        b = np.flip(b, 0) if reverse else b
+        b += ramp
+        np.minimum(a, b, out=a)
+
     for axis in range(3):
+        a = np.moveaxis(key, axis, 0)
+        halves = np.array_split(np.arange(a.shape[1]), 2)  # independent lines, two threads
         for reverse in (False, True):
-            a = np.moveaxis(key, axis, 0)
-            n = a.shape[0]
-            ramp = (2 * np.arange(n, dtype=np.int64)).reshape((n,) + (1,) * (a.ndim - 1))
-            if reverse:
-                ramp = ramp[::-1]
-            b = a - ramp
-            b = np.flip(b, 0) if reverse else b
-            np.minimum.accumulate(b, axis=0, out=b)
-            b = np.flip(b, 0) if reverse else b
-            np.copyto(a, np.minimum(a, b + ramp))
+            map_chunks(lambda h: sweep(a[:, h[0]:h[-1] + 1], reverse), [h for h in halves if h.size])
     return (key & 1).astype(bool) & (key < big)
 
 
@@ -500,7 +511,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     flat = np.flatnonzero(hit)
     t = near_tri[flat]
     p = grid.index_to_world(np.stack(np.unravel_index(flat, shp), axis=1).astype(np.float64))
-    d2, q, region = _closest(tri, t, p)
+    d2, toward, region = _closest(tri, t, p)
     out = np.full(nvox, np.float32(band))
     dist = np.sqrt(d2)
     out[flat] = dist
@@ -518,15 +529,20 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         N[e] = en[t[e], region[e] - 1]
         c = region >= 4
         N[c] = vn[t[c], region[c] - 4]
-        side = np.sign(np.einsum("ij,ij->i", p - q, N))
+        side = np.sign(np.einsum("ij,ij->i", toward, N))
         wc, cut = _centroid_winding(tri)
         w = wc[t] - 0.5 * side
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
+        # Near an open rim (w_t more than 0.1 from +-1/2) the triangle's own solid angle
+        # seen from a voxel a few cells out is well short of 1/2 and nothing closes the
+        # surface to make up for it, so there every band voxel asks (teapot: 10 % of them),
+        # except those on the surface itself (within 1e-3 cells), where w is undefined.
         odd = cut[t]
-        ask = odd & (dist <= 2.0 * grid.spacing[0])
+        rim = np.abs(np.abs(wc) - 0.5) > 0.1
+        ask = (odd & (dist <= 2.0 * grid.spacing[0])) | (rim[t] & (dist > 1e-3 * grid.spacing[0]))
         if ask.any():
-            w[ask] = winding_number(tri, p[ask])
+            w[ask] = winding_number(tri, p[ask], exact_below=_CLUSTER_ABOVE)
         inside_band = np.abs(w) > 0.5
         seed_in = np.zeros(nvox, dtype=bool)
         seed_in[flat] = inside_band

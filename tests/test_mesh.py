@@ -149,13 +149,13 @@ def test_teapot_sign_agrees_with_the_winding_number():
     p = world_points(g)
     d = g.values.ravel()
     inband = np.abs(d) < 0.36 * (1 - 1e-6)
-    rng = np.random.default_rng(1)
-    s = rng.choice(np.flatnonzero(inband & (np.abs(d) > 0.06)), 400, replace=False)
+    s = np.flatnonzero(inband & (np.abs(d) > 0.06))  # every band voxel half a cell out
     w = winding_number(Triangles(v, f), p[s], exact_below=10**9)
     clear = np.abs(np.abs(w) - 0.5) > 0.1
-    assert clear.mean() > 0.8
+    assert clear.mean() > 0.99
+    # Near the open rim the shortcut w_t - side/2 is off; those voxels ask w themselves.
     agree = (d[s][clear] < 0) == (np.abs(w[clear]) > 0.5)
-    assert agree.mean() > 0.97
+    assert agree.mean() > 0.9995
 
 
 def test_several_meshes_from_datasets_are_exact_on_samples():
