@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 TOL = 1e-5  # voxels
+MAX_CONE = 64  # constraints per vertex up to which its cone's box is computed exactly
 
 
 def _unit(v, floor=0.0):
@@ -162,7 +163,10 @@ def vertex_regions(tri, f, P, R):
         where[sel] = np.arange(sel.size)
         mine = where[slot] >= 0
         G[where[slot[mine]], rank[mine]] = g[mine]
-        lo, hi = cone_extent(G)
+        if w <= MAX_CONE:
+            lo, hi = cone_extent(G)
+        else:  # k^2 candidate lines would not fit: the ball's box, clipped line by line
+            lo, hi = -np.ones((sel.size, 3)), np.ones((sel.size, 3))
         V = pos[sel]
         planes = np.concatenate([G, np.einsum("nkj,nj->nk", G, V)[..., None]], axis=2)
         out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, V, np.zeros_like(V), R))
@@ -194,13 +198,14 @@ def scan(reg, shape_xyz, max_voxels=1 << 21):
         pieces = -(-ext[rows, u] // width)
         rep = np.repeat(np.arange(rows.size), pieces)
         k = np.arange(rep.size) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-        lo, hi = ilo[rows[rep]], ihi[rows[rep]]
+        owner = rows[rep]
+        lo, hi = ilo[owner], ihi[owner]
         lo[:, u] += k * width[rep]
         hi[:, u] = np.minimum(lo[:, u] + width[rep] - 1, hi[:, u])
         csum = np.cumsum((hi[:, u] - lo[:, u] + 1) * slab[rep])
         for part in np.split(np.arange(rep.size), np.searchsorted(csum, np.arange(max_voxels, csum[-1], max_voxels))):
             if part.size:
-                jobs.append(lambda p=part, r=rows[rep], lo=lo, hi=hi, ax=ax, u=u, v=v:
+                jobs.append(lambda p=part, r=owner, lo=lo, hi=hi, ax=ax, u=u, v=v:
                             _scan_lines(reg, r[p], lo[p], hi[p], ax, u, v))
     return jobs
 

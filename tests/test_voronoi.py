@@ -1,6 +1,8 @@
 """Feature regions: they must cover every voxel of the band, on any mesh."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from conftest import dataset
 
 from core.mesh import Triangles, _pair_d2, check_mesh, mesh_distance_field
@@ -40,6 +42,10 @@ def hard_meshes():
     v_flat, f_flat = grid_plane()
     n = 40
     ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    big = 150  # past MAX_CONE: the vertex takes the ball's box
+    ring = np.linspace(0, 2 * np.pi, big, endpoint=False)
+    v_big = np.r_[[[0, 0, -0.2]], np.c_[np.cos(ring), np.sin(ring), np.zeros(big)]]
+    f_big = np.c_[np.zeros(big, int), 1 + np.arange(big), 1 + (np.arange(big) + 1) % big]
     v_fan = np.r_[[[0, 0, 0.3]], np.c_[np.cos(ang), np.sin(ang), np.zeros(n)]]
     f_fan = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
     return {
@@ -60,6 +66,7 @@ def hard_meshes():
                                                 [[len(v_ico), len(v_ico) + 1, len(v_ico) + 2]]], 0.05, 0.3),
         "fan around a degree-40 vertex": (v_fan, f_fan, 0.05, 0.3),
         "flat open fan": (v_fan * [1, 1, 0], f_fan, 0.05, 0.3),
+        "fan around a degree-150 vertex": (v_big, f_big, 0.05, 0.3),
         "slivers": (np.array([[0, 0, 0], [1, 1, 1], [1, 1, 1.0001], [0, 1, 0], [1e-7, 1, 0], [0.5, 0.5, 0.5]]),
                     np.array([[0, 1, 2], [3, 4, 5], [0, 3, 1]]), 0.04, 0.2),
     }
@@ -136,3 +143,23 @@ def test_cutting_big_regions_into_slabs_lists_the_same_voxels():
         many = scan(reg, shape, max_voxels=8)
         assert len(many) > len(reg)  # regions really were cut
         np.testing.assert_array_equal(voxels(many), one)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10**6), st.integers(2, 12), st.sampled_from(["free", "lattice", "near-duplicate"]))
+def test_regions_cover_the_band_of_random_soups(seed, n, layout):
+    rng = np.random.default_rng(seed)
+    h = 0.1
+    v = rng.uniform(-0.6, 0.6, (n + 2, 3))
+    if layout == "lattice":  # vertices on voxel centres and planes through them: exact ties
+        v = np.round(v / h) * h
+    elif layout == "near-duplicate":
+        v[1:n // 2 + 1] = v[:n // 2] + rng.normal(scale=1e-9, size=(n // 2, 3))
+    f = np.array([rng.choice(n + 2, 3, replace=False) for _ in range(n)])
+    band = float(rng.uniform(1.0, 4.0)) * h
+    g = mesh_distance_field(v, f, h, band, signed=False)
+    d = g.values.ravel().astype(np.float64)
+    truth = brute_all(v, f, g)
+    inband = truth <= band
+    np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-6 * h)
+    assert np.all(d[~inband] == np.float32(band))
