@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from conftest import dataset
 
-from core.mesh import Triangles, _pair_d2, check_mesh, mesh_distance_field
+from core.mesh import Triangles, _closest, _pair_d2, check_mesh, mesh_distance_field
 from core.shapes import box_mesh, icosphere
 from core.voronoi import cone_extent, edge_regions, face_regions, scan, vertex_regions
 from core.io import read_mesh
@@ -163,3 +163,17 @@ def test_regions_cover_the_band_of_random_soups(seed, n, layout):
     inband = truth <= band
     np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-6 * h)
     assert np.all(d[~inband] == np.float32(band))
+
+
+def test_the_visits_pair_distance_matches_the_tested_closest_point():
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(40, 3))
+    f = rng.integers(0, 40, (60, 3))
+    f[:5, 1] = f[:5, 0]  # repeated vertices
+    v[30:33] = np.linspace(0, 1, 3)[:, None] * [1.0, 2.0, 3.0]  # collinear
+    f[5] = [30, 31, 32]
+    tri = Triangles(*check_mesh(v, f))
+    t = rng.integers(0, len(f), 5000)
+    p = rng.normal(size=(5000, 3)) * 2
+    d2 = _pair_d2(tri, t, p[:, 0], p[:, 1], p[:, 2])
+    np.testing.assert_allclose(d2, _closest(tri, t, p)[0], rtol=1e-9, atol=1e-12)
