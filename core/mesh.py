@@ -409,15 +409,16 @@ def _centroid_winding(tri):
 def _propagate_sign(inside_seed, seeded):
     """Sign of the city-block-nearest seed voxel for every voxel (ties: outside).
 
-    Keys are 2 x distance + inside bit, in int32 (distances stay below 3 x 2**14 for any
-    grid that fits in memory), swept forward and back along each axis.
+    Keys are 2 x distance + inside bit, swept forward and back along each axis; int32
+    (half the memory traffic) unless the grid is long enough for its distances to need more.
     """
-    big = np.int32(1 << 30)
-    key = np.where(seeded, inside_seed.astype(np.int32), big)
+    kind = np.int32 if 2 * sum(inside_seed.shape) < 1 << 29 else np.int64
+    big = kind(1 << 30) if kind is np.int32 else kind(1 << 62)
+    key = np.where(seeded, inside_seed.astype(kind), big)
 
     def sweep(a, reverse):  # a: (n, ...) lines along axis 0
         n = a.shape[0]
-        ramp = (2 * np.arange(n, dtype=np.int32)).reshape((n,) + (1,) * (a.ndim - 1))
+        ramp = (2 * np.arange(n, dtype=kind)).reshape((n,) + (1,) * (a.ndim - 1))
         if reverse:
             ramp = ramp[::-1]
         b = a - ramp

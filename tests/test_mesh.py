@@ -240,3 +240,15 @@ def test_fast_winding_numbers_stay_near_the_exact_sum():
     q = np.r_[rng.uniform(v.min(axis=0), v.max(axis=0), (500, 3)), tri.centroid[::20]]
     ex = np.r_[np.full(500, -1), np.arange(len(f))[::20]]
     np.testing.assert_allclose(winding_number(tri, q, ex), winding_number(tri, q, ex, exact_below=10**9), atol=0.06)
+
+
+def test_sign_propagation_takes_the_city_block_nearest_seed():
+    from core.mesh import _propagate_sign
+    rng = np.random.default_rng(4)
+    seeded = rng.random((30, 20, 25)) < 0.05
+    inside = rng.random(seeded.shape) < 0.5
+    got = _propagate_sign(inside, seeded)
+    seeds = np.argwhere(seeded)
+    d = np.abs(np.indices(seeded.shape).reshape(3, -1).T[:, None, :] - seeds[None]).sum(axis=2)
+    key = 2 * d + inside[tuple(seeds.T)][None]  # nearest first; ties go outside (bit 0)
+    np.testing.assert_array_equal(got.ravel(), (key.min(axis=1) & 1).astype(bool))
