@@ -26,7 +26,9 @@ sys.path.insert(0, str(ROOT))
 
 from core.distance import distance_field  # noqa: E402
 from core.io import read_mesh  # noqa: E402
-from core.mesh import Triangles, _closest, mesh_distance_field, voxelize, winding_number  # noqa: E402
+from core.mesh import mesh_distance_field, voxelize  # noqa: E402
+from core.triangles import Triangles, _closest  # noqa: E402
+from core.winding import winding_number  # noqa: E402
 from core.shapes import icosphere  # noqa: E402
 
 MESHES = ROOT.parent / "shared" / "datasets" / "meshes"

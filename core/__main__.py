@@ -5,10 +5,20 @@ Errors are printed as one line on stderr with exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
 import numpy as np
+
+from . import io, shapes
+from .animation import frame_path, frames
+from .control import CLIP_SHAPES, parse_clip, two_sided
+from .distance import distance_field, segment, surface_voxels
+from .grid import Grid
+from .image import write_png
+from .presets import names as _preset_names
+from .render import render, render_frames
 
 
 def _parser():
@@ -33,8 +43,9 @@ def _parser():
     r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
     r.add_argument("--clip", metavar="SURFACE",
-                   help="the texture applies on one side only: plane:NX,NY,NZ,D (where n.p + D >= 0), "
-                        "sphere:CX,CY,CZ,R (inside) or box:X0,Y0,Z0,X1,Y1,Z1 (inside)")
+                   help="the texture applies on one side only: " + ", ".join(
+                       f"{k}:{','.join(s.params)}" for k, s in CLIP_SHAPES.items() if s.distance is not None)
+                   + " (plane: where n.p + offset >= 0; sphere, box: inside)")
     r.add_argument("--clip-mesh", metavar="FILE", help="the texture applies inside this mesh (OBJ, OFF, STL, PLY)")
     r.add_argument("--invert-clip", action="store_true", help="apply the texture on the other side instead")
     r.add_argument("--other-preset", metavar="NAME",
@@ -49,26 +60,6 @@ def _parser():
                         "repeatable")
     r.add_argument("--out", required=True, help="output PNG (written to a temporary name, then renamed)")
     return p
-
-
-_CLIP_ARITY = {"plane": 4, "sphere": 4, "box": 6}
-
-
-def _parse_clip(text):
-    kind, _, nums = text.partition(":")
-    if kind not in _CLIP_ARITY:
-        raise ValueError(f"--clip must start with plane:, sphere: or box:, got {text!r}")
-    try:
-        v = [float(x) for x in nums.split(",")]
-    except ValueError:
-        v = []
-    if len(v) != _CLIP_ARITY[kind]:
-        raise ValueError(f"--clip {kind}: needs {_CLIP_ARITY[kind]} comma-separated numbers, got {nums!r}")
-    if kind == "plane":
-        return {"type": "plane", "normal": v[:3], "offset": v[3]}
-    if kind == "sphere":
-        return {"type": "sphere", "center": v[:3], "radius": v[3]}
-    return {"type": "box", "min": v[:3], "max": v[3:]}
 
 
 _TOP_LEVEL = ("r_inner", "r_outer", "seed")
@@ -96,20 +87,7 @@ def _track(text, start, end):
             "interpolation": "linear"}
 
 
-def _frame_path(out, frame):
-    stem = out[:-4] if out.lower().endswith(".png") else out
-    return f"{stem}_{frame:04d}.png"
-
-
-def _preset_names():
-    from .presets import names
-    return names()
-
-
 def _render(args):
-    import json
-    from .image import write_png
-    from .scene import render
     scene = {}
     if args.scene:
         try:
@@ -133,15 +111,12 @@ def _render(args):
         scene.setdefault("march", {})["skip"] = False
     if args.clip and args.clip_mesh:
         raise ValueError("give one of --clip and --clip-mesh, not both")
-    clip = _parse_clip(args.clip) if args.clip else {"type": "mesh", "path": args.clip_mesh} if args.clip_mesh else None
+    clip = parse_clip(args.clip) if args.clip else {"type": "mesh", "path": args.clip_mesh} if args.clip_mesh else None
     if clip is None and (args.other_preset or args.blend is not None or args.invert_clip):
         raise ValueError("--other-preset, --blend and --invert-clip need a --clip or --clip-mesh surface")
     if clip is not None:
-        # The main texture stays "texture" (so --animate frequency=... addresses it); the other
-        # side is a layer over it, on the inverted side of the surface.
-        clip["invert"] = not args.invert_clip
-        other = {"preset": args.other_preset} if args.other_preset else {"chain": []}
-        scene["layers"] = [{"texture": other, "clip": clip, "blend": 0.0 if args.blend is None else args.blend}]
+        scene["layers"] = two_sided(clip, {"preset": args.other_preset} if args.other_preset else None,
+                                    args.blend or 0.0, args.invert_clip)
     if args.animate and not args.frames:
         raise ValueError("--animate needs --frames START END")
     if args.frames:
@@ -157,11 +132,8 @@ def _render(args):
         write_png(args.out, img)
         _report(args.out, img, info, t)
         return
-    from .control import frames
-    from .scene import render_frames
-    todo = frames(scene)
-    for frame, img, info in render_frames(scene, frames=todo):
-        path = _frame_path(args.out, frame)
+    for frame, img, info in render_frames(scene, frames=frames(scene)):
+        path = frame_path(args.out, frame)
         write_png(path, img)
         _report(path, img, info, t)
         t = time.perf_counter()
@@ -174,10 +146,6 @@ def _report(path, img, info, t):
 
 
 def _field(args):
-    from . import io, shapes
-    from .distance import distance_field, segment, surface_voxels
-    from .grid import Grid
-
     if args.volume:
         grid = io.read_volume(args.volume)
         if args.threshold is None:

@@ -12,6 +12,7 @@ import tempfile
 import numpy as np
 
 from .grid import Grid, as_spacing
+from .triangles import triangulate
 
 _NRRD_TYPES = {
     "int8": "i1", "signed char": "i1", "int8_t": "i1",
@@ -277,7 +278,6 @@ def read_mesh(path):
 
     Returns (vertices (n, 3) float64, faces (m, 3) int64); polygons are fan-triangulated.
     """
-    from .mesh import triangulate
     low = str(path).lower()
     if low.endswith(".obj"):
         v, f = _read_obj(path)
@@ -296,3 +296,12 @@ def read_mesh(path):
     if len(v) == 0 or len(f) == 0:
         raise ValueError(f"{path}: the mesh has no vertices or no faces")
     return v, triangulate(f)
+
+
+def mesh_arrays(spec, what):
+    """(vertices, faces) of a mesh given as ``{"path": FILE}`` or inline ``vertices``/``faces``."""
+    if spec.get("path"):
+        return read_mesh(spec["path"])
+    if spec.get("vertices") is None or spec.get("faces") is None:
+        raise ValueError(f"{what}: a mesh needs a 'path' (OBJ, OFF, STL, PLY) or 'vertices' and 'faces'")
+    return np.asarray(spec["vertices"], dtype=np.float64), np.asarray(spec["faces"])

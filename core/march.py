@@ -46,6 +46,18 @@ def camera_rays(camera, width, height):
     return np.ascontiguousarray(org.reshape(-1, 3)), np.ascontiguousarray(dirs.reshape(-1, 3))
 
 
+def auto_camera(lo, hi):
+    """A perspective camera framing the box [lo, hi] from the front, right and above."""
+    c = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo)) / 2
+    d = np.array([0.55, -1.0, 0.45])
+    d /= np.linalg.norm(d)
+    fov = 35.0
+    dist = radius / np.sin(np.radians(fov) / 2) * 1.02
+    return {"type": "perspective", "position": (c + d * dist).tolist(), "target": c.tolist(),
+            "up": [0.0, 0.0, 1.0], "fov": fov}
+
+
 def ray_box(origins, dirs, lo, hi):
     """Entry and exit parameters (t_near >= 0, t_far) of rays with the box [lo, hi].
 

@@ -4,13 +4,17 @@ Vectorised over arrays of points (..., 3). Lattice arithmetic is float64 and wra
 before anything narrower is used, so coordinates of 1e6 and beyond, negative ones and ones
 past 2**31 stay exact; ``dtype=np.float32`` then evaluates the smooth part in float32.
 
-Range: improved noise is not bounded by 1 (about 1.03 at most in 3-D); DMFs clamp.
+Range: improved noise is not bounded by 1 (about 1.03 at most in 3-D); DMFs clamp, and
+bounds on displacement use ``NOISE_PEAK``.
 """
 from __future__ import annotations
 
 from functools import lru_cache
 
 import numpy as np
+
+# A bound on |noise|: sampling and gradient ascent find peaks of about 1.027 in 3-D.
+NOISE_PEAK = 1.04
 
 # Ken Perlin's reference permutation (improved noise, 2002).
 _PERLIN = np.array([
@@ -161,3 +165,15 @@ def hash01(cells, seed=0, k=3):
             z = z ^ (z >> np.uint64(31))
             out.append((z >> np.uint64(11)).astype(np.float64) / float(1 << 53))
     return np.stack(out, axis=-1)
+
+
+def pixel_jitter(n, seed):
+    """Deterministic per-pixel offsets in [0, 1): an integer hash of (pixel index, seed)."""
+    with np.errstate(over="ignore"):  # wrapping multiplication is the point of the hash
+        x = np.arange(n, dtype=np.uint64) + np.uint64(seed % (1 << 32)) * np.uint64(0x9E3779B97F4A7C15)
+        x ^= x >> np.uint64(33)
+        x *= np.uint64(0xFF51AFD7ED558CCD)
+        x ^= x >> np.uint64(33)
+        x *= np.uint64(0xC4CEB9FE1A85EC53)
+        x ^= x >> np.uint64(33)
+    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)

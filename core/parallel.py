@@ -2,6 +2,8 @@
 target have two cores or more."""
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 THREADS = 2
 
 
@@ -11,6 +13,5 @@ def map_chunks(fn, items, threads=None):
     n = THREADS if threads is None else threads
     if len(items) < 2 or n < 2:
         return [fn(it) for it in items]
-    from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(n) as ex:
         return list(ex.map(fn, items))

@@ -32,14 +32,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .triangles import unit
+
 TOL = 1e-5  # voxels
 MAX_CONE = 64  # constraints per vertex up to which its cone's box is computed exactly
-
-
-def _unit(v, floor=0.0):
-    n = np.sqrt(np.einsum("...j,...j->...", v, v))
-    ok = n > floor
-    return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
 
 
 def cone_extent(G, tol=1e-6):
@@ -54,7 +50,7 @@ def cone_extent(G, tol=1e-6):
     n, k, _ = G.shape
     GT = G.transpose(0, 2, 1)
     j, l = np.triu_indices(k, 1)
-    lines, ok = _unit(np.cross(G[:, j], G[:, l]), 1e-8)
+    lines, ok = unit(np.cross(G[:, j], G[:, l]), 1e-8)
     lines = np.concatenate([lines, -lines], axis=1)
     ok = np.concatenate([ok, ok], axis=1) & ((lines @ GT) <= tol).all(axis=2)
     kept = np.where(ok[..., None], lines, 0.0)
@@ -65,7 +61,7 @@ def cone_extent(G, tol=1e-6):
         lo[(-ga <= tol).all(axis=1), a] = -1.0
         e = np.zeros(3)
         e[a] = 1.0
-        proj, pok = _unit(e - ga[..., None] * G, 1e-8)  # +-e projected onto each plane
+        proj, pok = unit(e - ga[..., None] * G, 1e-8)  # +-e projected onto each plane
         dots = proj @ GT
         up = pok & (dots <= tol).all(axis=2)
         down = pok & (dots >= -tol).all(axis=2)
@@ -93,8 +89,8 @@ class Regions:
 def face_regions(tri, P, R):
     """Prisms over the non-degenerate triangles. ``P`` (m, 3, 3) index-space vertices."""
     t = np.flatnonzero(~tri.flat)
-    n, _ = _unit(tri.n[t])
-    m, _ = _unit(tri.m[t])  # (T, 3, 3) inward in-plane edge normals
+    n, _ = unit(tri.n[t])
+    m, _ = unit(tri.m[t])  # (T, 3, 3) inward in-plane edge normals
     V = P[t]
     side = np.concatenate([-m, -np.einsum("tij,tij->ti", m, V)[..., None]], axis=2)
     top = np.concatenate([n, (np.einsum("tj,tj->t", n, V[:, 0]) + R)[:, None]], axis=1)
@@ -118,11 +114,11 @@ def edge_regions(tri, f, P, R):
     second = np.where(key[second] == key[first], second, first)  # a boundary edge has one
     t1, e1 = t[first], i0[first]
     A, B = P[t1, e1], P[t1, (e1 + 1) % 3]
-    d, keep = _unit(B - A, 1e-9)  # zero-length edges are their vertices'
+    d, keep = unit(B - A, 1e-9)  # zero-length edges are their vertices'
     mm = np.zeros((first.size, 2, 3))
     for j, occ in enumerate((first, second)):
         ok = ~tri.flat[t[occ]] & ((j == 0) | (occ != first))
-        mm[ok, j] = _unit(tri.m[t[occ][ok], i0[occ][ok]])[0]
+        mm[ok, j] = unit(tri.m[t[occ][ok], i0[occ][ok]])[0]
     mm, d, A, B, t1 = mm[keep], d[keep], A[keep], B[keep], t1[keep]
     G = np.concatenate([d[:, None], -d[:, None], mm], axis=1)
     lo, hi = cone_extent(G)
@@ -149,7 +145,7 @@ def vertex_regions(tri, f, P, R):
     key = src[:, 0] * (int(f.max()) + 1) + f[src[:, 1], src[:, 2]]
     src = src[np.unique(key, return_index=True)[1]]  # sorted by vertex
     slot = np.searchsorted(vids, src[:, 0])
-    g, ok = _unit(P[src[:, 1], src[:, 2]] - pos[slot], 1e-9)
+    g, ok = unit(P[src[:, 1], src[:, 2]] - pos[slot], 1e-9)
     slot, g = slot[ok], g[ok]
     deg = np.bincount(slot, minlength=vids.size)
     out = []

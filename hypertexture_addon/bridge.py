@@ -11,7 +11,8 @@ from mathutils import Vector
 
 from ..core import presets as _presets
 from ..core.mesh import combine
-from ..core.scene import FieldCache
+from ..core.scene import DEFAULT, FieldCache, two_sided
+from ..core.soft import check_radii
 
 # Fields are keyed by what they depend on (mesh data in world space, voxel size, band), so
 # texture edits and animation frames reuse them across operator calls.
@@ -143,18 +144,17 @@ def scene_dict(context, ht=None):
     s = {"source": _source(context, ht), "texture": texture(ht.preset, ht), "seed": int(ht.seed),
          "field": {"voxel_size": float(ht.voxel_size)} if ht.use_voxel_size else {"resolution": int(ht.resolution)},
          "image": {"width": int(ht.width), "height": int(ht.height),
-                   "background": None if ht.transparent else [0.02, 0.02, 0.03]},
-         "march": {"step_voxels": float(ht.step), "skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+                   "background": None if ht.transparent else DEFAULT["image"]["background"]},
+         "march": {"skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+    if ht.step > 0:  # 0: the texture's own step
+        s["march"]["step_voxels"] = float(ht.step)
     if not ht.auto_radii:
-        if not ht.r_inner < ht.r_outer:
-            raise ValueError(f"r_inner ({ht.r_inner:g}) must be smaller than r_outer ({ht.r_outer:g})")
-        s["r_inner"], s["r_outer"] = float(ht.r_inner), float(ht.r_outer)
+        s["r_inner"], s["r_outer"] = check_radii(ht.r_inner, ht.r_outer)
     if ht.clip_object is not None:
-        clip = clip_surface(ht.clip_object, ht.clip_shape, context)
-        clip["invert"] = not ht.clip_invert  # the other side is a layer over the main texture
         # The panel's parameters belong to the main preset; the other side takes its preset as is.
-        other = {"chain": []} if ht.other_preset == "NONE" else {"preset": ht.other_preset}
-        s["layers"] = [{"texture": other, "clip": clip, "blend": float(ht.blend)}]
+        other = None if ht.other_preset == "NONE" else {"preset": ht.other_preset}
+        s["layers"] = two_sided(clip_surface(ht.clip_object, ht.clip_shape, context), other,
+                                ht.blend, ht.clip_invert)
     cam = context.scene.camera
     if ht.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
         s["camera"] = camera_dict(cam, ht.width, ht.height)

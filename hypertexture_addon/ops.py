@@ -12,7 +12,7 @@ import threading
 
 import bpy
 
-from ..core.scene import Cancelled, bake, render, resolve_texture
+from ..core.scene import Cancelled, bake, frame_path, is_emissive, render, resolve_texture
 from . import bridge, output
 
 
@@ -144,7 +144,7 @@ class _Runner:
 
 
 def _emissive(scene):
-    return resolve_texture(scene["texture"]).get("colour", {}).get("model") == "ramp"
+    return is_emissive(resolve_texture(scene["texture"]))
 
 
 def _show(context, img):
@@ -223,8 +223,8 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         volumes = ht.animation_output == "VOLUMES"
         if volumes:
             base = output.check_writable(ht.vdb_path, "VDB file")
-            stem = base[:-4] if base.lower().endswith(".vdb") else base
-            paths = [f"{stem}_{f:04d}.vdb" for f in frames]
+            base = base if base.lower().endswith(".vdb") else base + ".vdb"
+            paths = [frame_path(base, f) for f in frames]
         else:
             fmt = sc.render.image_settings.file_format
             if fmt not in ("PNG", "OPEN_EXR"):

@@ -10,11 +10,28 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
                        IntVectorProperty, PointerProperty, StringProperty)
 
 from ..core import presets as _presets
+from ..core.operations import OPS
+from ..core.scene import DEFAULT
+from ..core.texture import TEXTURE_PARAMS
 
 PRESET_ITEMS = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
 OTHER_ITEMS = [("NONE", "Bare Soft Object", "No texture on the other side: the soft object itself")] + PRESET_ITEMS
-# Parameters a preset may expose, with their UI limits (core validates the full range).
-PARAMS = ("frequency", "amplitude", "octaves", "spacing", "length", "radius", "curl", "opacity")
+DEFAULT_PRESET = DEFAULT["texture"]["preset"]
+# Each texture parameter starts at the default preset's value, or the first preset's that has it.
+_START = {}
+for _name in [DEFAULT_PRESET] + _presets.names():
+    for _key, _value in _presets.parameters(_name).items():
+        _START.setdefault(_key, _value)
+_DECLARED = {**{k: op.params[k] for op in OPS.values() for k in op.shared}, **TEXTURE_PARAMS}
+
+
+def _texture_param(key, name, soft_max, soft_min=None, description=None):
+    """A FloatProperty for a preset parameter: its start value from the presets, its hard
+    limits from core's declaration (``core.operations``), the UI's soft range from here."""
+    p = _DECLARED[key]
+    extra = {"soft_min": soft_min} if soft_min is not None else {}
+    return FloatProperty(name=name, default=_START[key], min=max(p.lo, -1e9), max=min(p.hi, 1e9),
+                         soft_max=soft_max, description=description or p.doc, **extra)
 
 
 def _load_preset_values(self, _context):
@@ -39,7 +56,7 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     raw_dtype: EnumProperty(name="Raw Type", default="uint8", items=[
         (t, t, f"Raw voxels stored as {t}") for t in ("uint8", "int8", "uint16", "int16", "float32")])
     raw_spacing: FloatVectorProperty(name="Raw Spacing (z, y, x)", size=3, min=1e-6, default=(1.0, 1.0, 1.0))
-    resolution: IntProperty(name="Resolution", default=96, min=8, max=1024,
+    resolution: IntProperty(name="Resolution", default=DEFAULT["field"]["resolution"], min=8, max=1024,
                             description="Voxels along the longest side of the field (object and soft region)")
     use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
     voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
@@ -50,17 +67,15 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     r_outer: FloatProperty(name="r_outer", default=0.1, subtype="DISTANCE",
                            description="Distance beyond which the density is 0")
     # Texture
-    preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default="fire", update=_load_preset_values)
-    frequency: FloatProperty(name="Frequency", default=4.0, min=0.0, soft_max=64.0)
-    amplitude: FloatProperty(name="Amplitude", default=0.25, min=0.0, soft_max=2.0)
-    octaves: FloatProperty(name="Octaves", default=4.0, min=1.0, max=24.0,
-                           description="Turbulence or fractal octaves (fractional values blend in the last)")
-    spacing: FloatProperty(name="Spacing", default=0.05, min=1e-6, soft_max=0.5, description="Fur root spacing")
-    length: FloatProperty(name="Length", default=0.15, min=1e-6, soft_max=1.0, description="Fur filament length")
-    radius: FloatProperty(name="Radius", default=0.012, min=1e-7, soft_max=0.1, description="Fur filament radius")
-    curl: FloatProperty(name="Curl", default=8.0, soft_min=-50.0, soft_max=50.0, description="Fur turns per unit length")
-    opacity: FloatProperty(name="Opacity", default=3.0, min=0.0, soft_max=100.0,
-                           description="Optical depth across the soft region at density 1")
+    preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET, update=_load_preset_values)
+    frequency: _texture_param("frequency", "Frequency", 64.0)
+    amplitude: _texture_param("amplitude", "Amplitude", 2.0)
+    octaves: _texture_param("octaves", "Octaves", 12.0)
+    spacing: _texture_param("spacing", "Spacing", 0.5, description="Fur root spacing")
+    length: _texture_param("length", "Length", 1.0, description="Fur filament length")
+    radius: _texture_param("radius", "Radius", 0.1, description="Fur filament radius")
+    curl: _texture_param("curl", "Curl", 50.0, -50.0, description="Fur turns per unit length")
+    opacity: _texture_param("opacity", "Opacity", 100.0)
     seed: IntProperty(name="Seed", default=0, min=0)
     # Clipping and blending
     clip_object: PointerProperty(name="Clip Object", type=bpy.types.Object, poll=_is_clip_candidate,
@@ -80,11 +95,12 @@ class HypertextureSettings(bpy.types.PropertyGroup):
         ("SCENE", "Scene Camera", "The scene's active camera (framed automatically if there is none)"),
         ("AUTO", "Automatic", "Frame the object and its soft region"),
     ])
-    width: IntProperty(name="Width", default=256, min=1, max=16384)
-    height: IntProperty(name="Height", default=256, min=1, max=16384)
-    step: FloatProperty(name="Step (voxels)", default=1.0, min=0.01, max=100.0)
-    skip: BoolProperty(name="Empty-Space Skipping", default=True)
-    jitter: BoolProperty(name="Jitter", default=True)
+    width: IntProperty(name="Width", default=DEFAULT["image"]["width"], min=1, max=16384)
+    height: IntProperty(name="Height", default=DEFAULT["image"]["height"], min=1, max=16384)
+    step: FloatProperty(name="Step (voxels)", default=0.0, min=0.0, max=100.0,
+                        description="Ray-marching step in voxels; 0: the texture's own (fur asks for finer)")
+    skip: BoolProperty(name="Empty-Space Skipping", default=DEFAULT["march"]["skip"])
+    jitter: BoolProperty(name="Jitter", default=DEFAULT["march"]["jitter"])
     transparent: BoolProperty(name="Transparent", default=True, description="No background colour (alpha)")
     # Output
     image_name: StringProperty(name="Image", default="Hypertexture")

@@ -138,3 +138,67 @@ def chamfer_scan(surface, spacing, complete=True):
                     best = min(best, d[q] + w)
             d[p] = best
     return d
+
+
+def point_triangle_d2(p, a, b, c):
+    """Squared distance from points p to triangles (a, b, c), row by row (all (k, 3)).
+
+    Written independently of core: Ericson's closest-point test ("Real-Time Collision
+    Detection", 5.1.5), deciding the Voronoi region from barycentric dot products. A
+    degenerate triangle (zero area) is measured as the nearest of its three edges.
+    """
+    p, a, b, c = (np.asarray(x, dtype=np.float64) for x in (p, a, b, c))
+    dot = lambda u, v: np.einsum("ij,ij->i", u, v)
+    ab, ac, ap = b - a, c - a, p - a
+    bp, cp = p - b, p - c
+    d1, d2, d3, d4 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v_f, w_f = vb / denom, vc / denom
+        face = a + v_f[:, None] * ab + w_f[:, None] * ac
+    q = face
+    conds = [  # (where, closest point), the first that holds wins, as in Ericson's order
+        ((d1 <= 0) & (d2 <= 0), a),
+        ((d3 >= 0) & (d4 <= d3), b),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + (d1 / np.where(d1 - d3 != 0, d1 - d3, 1))[:, None] * ab),
+        ((d6 >= 0) & (d5 <= d6), c),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + (d2 / np.where(d2 - d6 != 0, d2 - d6, 1))[:, None] * ac),
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+         b + ((d4 - d3) / np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) + (d5 - d6), 1))[:, None] * (c - b)),
+    ]
+    taken = np.zeros(len(p), dtype=bool)
+    out = np.empty_like(p)
+    for cond, point in conds:
+        use = cond & ~taken
+        out[use] = np.broadcast_to(point, p.shape)[use]
+        taken |= use
+    out[~taken] = q[~taken]
+    d = np.sum((p - out) ** 2, axis=1)
+    flat = np.linalg.norm(np.cross(ab, ac), axis=1) <= 1e-12 * np.maximum(dot(ab, ab), dot(ac, ac))
+    if flat.any():
+        seg = lambda s, e: _segment_d2(p[flat], s[flat], e[flat])
+        d[flat] = np.minimum(np.minimum(seg(a, b), seg(b, c)), seg(c, a))
+    return d
+
+
+def _segment_d2(p, s, e):
+    d = e - s
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", p - s, d) / np.where(dd > 0, dd, 1), 0, 1)
+    return np.sum((p - s - t[:, None] * d) ** 2, axis=1)
+
+
+def mesh_distance(v, f, points, chunk=20000):
+    """Unsigned distance from each point to the nearest triangle, over every triangle."""
+    v, f, points = np.asarray(v, np.float64), np.asarray(f), np.asarray(points, np.float64)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    out = np.empty(len(points))
+    per = max(1, chunk // len(f))
+    for i in range(0, len(points), per):
+        p = points[i:i + per]
+        k = len(p)
+        d = point_triangle_d2(np.repeat(p, len(f), 0), np.tile(a, (k, 1)), np.tile(b, (k, 1)), np.tile(c, (k, 1)))
+        out[i:i + k] = np.sqrt(d.reshape(k, len(f)).min(axis=1))
+    return out

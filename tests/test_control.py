@@ -4,11 +4,11 @@ import json
 import numpy as np
 import pytest
 
-from core import control
+from core import animation, control
 from core.__main__ import main
 from core.grid import Grid
 from core.io import write_nrrd
-from core.image import read_png
+from core.image import read_png, to_uint8
 from core.scene import FieldCache, render, render_frames, validate
 from core.shapes import box_mesh
 
@@ -161,19 +161,19 @@ def test_bad_layers_are_refused_clearly(layer, match):
 def test_a_track_at_a_keyframe_equals_the_key(interp):
     keys = [[1, 2.0], [4, -1.0], [6, 5.0], [10, 5.5]]
     for f, v in keys:
-        assert control.evaluate_track(keys, f, interp) == v
-    assert control.evaluate_track(keys, 0, interp) == 2.0 and control.evaluate_track(keys, 99, interp) == 5.5
+        assert animation.evaluate_track(keys, f, interp) == v
+    assert animation.evaluate_track(keys, 0, interp) == 2.0 and animation.evaluate_track(keys, 99, interp) == 5.5
 
 
 def test_smooth_tracks_never_overshoot_and_are_continuous():
     keys = [[1, 0.0], [3, 1.0], [4, 1.0], [8, 4.0], [9, 0.0]]
     f = np.linspace(1, 9, 4001)
-    v = np.array([control.evaluate_track(keys, x, "smooth") for x in f])
+    v = np.array([animation.evaluate_track(keys, x, "smooth") for x in f])
     for (x0, y0), (x1, y1) in zip(keys, keys[1:]):
         seg = v[(f >= x0) & (f <= x1)]
         assert seg.min() >= min(y0, y1) - 1e-12 and seg.max() <= max(y0, y1) + 1e-12
     assert np.abs(np.diff(v)).max() < 0.02
-    lin = [control.evaluate_track([[0, 0.0], [10, 1.0]], x, "linear") for x in (2.5, 5)]
+    lin = [animation.evaluate_track([[0, 0.0], [10, 1.0]], x, "linear") for x in (2.5, 5)]
     assert lin == [0.25, 0.5]
 
 
@@ -184,11 +184,11 @@ def test_scene_at_sets_any_number_by_path():
                  {"path": "texture.frequency", "keys": [[1, 1.0], [3, 4.0]]},
                  {"path": "camera.position.2", "keys": [[1, 2.0], [3, 6.0]]},
                  {"path": "layers.0.clip.offset", "keys": [[1, 0.0], [3, 1.0]], "interpolation": "constant"}]}}
-    s2 = control.scene_at(scene, 2)
+    s2 = animation.scene_at(scene, 2)
     assert s2["texture"]["frequency"] == 2.5 and s2["camera"]["position"] == [3, -3, 4.0]
     assert s2["layers"][0]["clip"]["offset"] == 0.0 and "animation" not in s2
     assert scene["camera"]["position"] == [3, -3, 2]  # the scene itself is untouched
-    assert control.frames(scene) == [1, 2, 3]
+    assert animation.frames(scene) == [1, 2, 3]
 
 
 @pytest.mark.parametrize("anim, match", [
@@ -274,7 +274,7 @@ def test_built_in_melting_example_is_a_valid_animation():
     from pathlib import Path
     path = Path(__file__).resolve().parents[1] / "examples" / "melting.json"
     scene = json.loads(path.read_text())
-    assert control.frames(scene) == [1, 2, 3, 4]
+    assert animation.frames(scene) == [1, 2, 3, 4]
     f = [validate(scene, n)["texture_resolved"]["chain"][0]["frequency"] for n in (1, 4)]
     assert f[1] > f[0]
 
@@ -288,7 +288,13 @@ def test_cli_clip_mesh_applies_the_texture_inside_it(tmp_path):
                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
     out = tmp_path / "m.png"
     assert main(["render", "--size", "32", "32", "--clip-mesh", str(obj), "--out", str(out)]) == 0
-    clipped = read_png(out)
-    assert main(["render", "--size", "32", "32", "--out", str(tmp_path / "plain.png")]) == 0
-    plain = read_png(tmp_path / "plain.png")
-    assert np.abs(clipped.astype(int) - plain.astype(int)).max() > 10  # fire only inside the box
+    clipped = read_png(out).astype(int)
+    # The same box given analytically, fire inside it and the bare soft object outside.
+    box = {"type": "box", "min": small.min(axis=0).tolist(), "max": small.max(axis=0).tolist()}
+    size = {"image": {"width": 32, "height": 32}}
+    inside, _ = render({**size, "layers": control.two_sided(box)})
+    assert np.abs(clipped - to_uint8(inside).astype(int)).max() <= 13  # trilinear mesh field vs exact
+    fire, _ = render(size)
+    bare, _ = render({**size, "texture": {"chain": []}})
+    for other in (fire, bare):  # neither side alone
+        assert np.abs(clipped - to_uint8(other).astype(int)).max() > 40

@@ -88,7 +88,7 @@ def test_skipping_gives_the_same_image_with_fewer_samples():
 
 
 def test_understated_displacement_bound_changes_the_image(monkeypatch):
-    import core.scene as sc
+    import core.render as sc
     scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 64},
              "texture": {"preset": "noise", "amplitude": 0.6}, "r_outer": 0.05}
     a, _ = render({**scene, "march": {"skip": True}})
@@ -135,9 +135,9 @@ def test_a_missed_pixel_is_exactly_the_background():
 
 
 def test_plateau_normals_are_finite():
-    from core.texture import make_sampler
+    from core.texture import make_sampler, validate_texture
     flat = lambda p: np.full(len(p), -1.0)  # deep inside: D = 1, gradient 0
-    sample = make_sampler({"chain": [], "colour": {"model": "solid", "rgb": [1, 1, 1]}},
+    sample = make_sampler(validate_texture({"chain": [], "colour": {"model": "solid", "rgb": [1, 1, 1]}}),
                           flat, lambda p: np.zeros_like(p), 0.0, 0.5)
     D, rgb = sample(np.zeros((5, 3)))
     assert np.all(D == 1) and np.all(np.isfinite(rgb))
@@ -168,16 +168,23 @@ def test_shared_parameter_overrides_reach_every_warp():
 
 
 def test_displacement_box_is_one_sided_for_turbulence_and_per_axis():
-    from core.texture import displacement_bound, displacement_box
+    from types import SimpleNamespace
+    from core.operations import OPS
+    from core.texture import displacement_bound, displacement_box, validate_texture
     from core.presets import load
-    fire = load("fire")  # turbulence along z, sign -1: lookups only move down
+    fire = validate_texture(load("fire"))  # turbulence along z, sign -1: lookups only move down
     lo, hi = displacement_box(fire)
-    a = fire["chain"][0]["amplitude"] * 1.04 * (2 - 2 ** (1 - 4))
-    assert lo == pytest.approx([0, 0, -a]) and hi == pytest.approx([0, 0, 0])
+    assert np.all(lo[:2] == 0) and np.all(hi == 0) and lo[2] < 0
+    # The box must hold every offset the warp really makes, and not be much looser: sampled.
+    warp = fire["chain"][0]
+    p = np.random.default_rng(7).uniform(-40, 40, (400_000, 3))
+    off = OPS["warp"].evaluate(warp, p, SimpleNamespace(seed=0, index=0)) - p
+    assert np.all(off[:, :2] == 0) and off[:, 2].max() <= 0
+    assert lo[2] <= off[:, 2].min() <= 0.5 * lo[2]
     noise = load("noise")  # plain noise on all three axes: symmetric
-    lo, hi = displacement_box(noise)
+    lo, hi = displacement_box(validate_texture(noise))
     assert np.allclose(lo, -hi) and np.all(hi > 0)
     # Warp boxes lie within the ball the band is built for (fur's box is looser: safe for skipping).
-    for tex in (fire, noise, load("melting_fire"), load("fractal")):
+    for tex in (fire, validate_texture(noise), validate_texture(load("melting_fire")), validate_texture(load("fractal"))):
         lo, hi = displacement_box(tex)
         assert np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))) <= displacement_bound(tex) * (1 + 1e-12)

@@ -5,17 +5,15 @@ from conftest import dataset
 
 from core.distance import distance_field
 from core.io import read_mesh
-from core.mesh import (Triangles, _closest, check_mesh, combine, mesh_distance_field, point_triangle_distance,
-                       triangulate, voxelize, winding_number)
+from core.mesh import combine, mesh_distance_field, voxelize
+from core.triangles import Triangles, check_mesh, point_triangle_distance, triangulate
+from core.winding import winding_number
+from reference import mesh_distance, point_triangle_d2
 from core.shapes import box_mesh, icosphere
 
 
 def brute(v, f, points):
-    tri = Triangles(*check_mesh(v, f))
-    out = np.empty(len(points))
-    for i, p in enumerate(points):
-        out[i] = np.sqrt(_closest(tri, np.arange(len(tri)), np.repeat(p[None], len(tri), 0))[0].min())
-    return out
+    return mesh_distance(*check_mesh(v, f), points)
 
 
 def world_points(g):

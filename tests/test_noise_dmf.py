@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from core.dmf import bias, gain, schlick_bias, schlick_gain
-from core.noise import bozo, fractal, noise, turbulence
+from core.noise import NOISE_PEAK, bozo, fractal, noise, turbulence
 
 
 def test_permutations_are_permutations():
@@ -40,7 +40,8 @@ def test_float32_path_is_close_at_large_offsets(rng):
 
 def test_range_slightly_exceeds_one_but_is_bounded(rng):
     n = noise(rng.random((1_000_000, 3)) * 256)
-    assert np.abs(n).max() <= 1.04
+    # The declared peak (displacement bounds rest on it) holds, and is not loose.
+    assert 0.95 < np.abs(n).max() <= NOISE_PEAK < 1.1
 
 
 def test_seeds_are_deterministic_and_different(rng):
@@ -54,7 +55,7 @@ def test_turbulence_and_fractal(rng):
     t1 = turbulence(p, 1)
     np.testing.assert_allclose(t1, np.abs(noise(p)))
     t4 = turbulence(p, 4)
-    assert np.all(t4 >= t1 - 1e-12) and np.all(t4 <= 1.04 * (2 - 2 ** -3))
+    assert np.all(t4 >= t1 - 1e-12) and np.all(t4 <= NOISE_PEAK * (2 - 2 ** -3))
     # A fractional octave count blends the next octave in continuously.
     a, b, c = turbulence(p, 3), turbulence(p, 3.5), turbulence(p, 4)
     np.testing.assert_allclose(b, (a + c) / 2, atol=1e-12)
@@ -127,9 +128,9 @@ def test_soft_object_and_sphere():
 
 
 def test_sine_control_and_phase():
-    from core.texture import make_sampler
-    tex = {"chain": [{"op": "sine", "axis": "x", "frequency": 1.0, "depth": 1.0, "phase": 0.25}],
-           "colour": {"model": "ramp", "stops": [[0, 0, 0, 0], [1, 1, 1, 1]]}}
+    from core.texture import make_sampler, validate_texture
+    tex = validate_texture({"chain": [{"op": "sine", "axis": "x", "frequency": 1.0, "depth": 1.0, "phase": 0.25}],
+                            "colour": {"model": "ramp", "stops": [[0, 0, 0, 0], [1, 1, 1, 1]]}})
     sample = make_sampler(tex, lambda p: np.full(len(p), -1.0), lambda p: np.zeros_like(p), 0.0, 1.0)
     x = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.25, 0, 0]])
     D, _ = sample(x)

@@ -5,21 +5,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from conftest import dataset
 
-from core.mesh import Triangles, _closest, _pair_d2, check_mesh, mesh_distance_field
+from core.mesh import mesh_distance_field
+from core.triangles import Triangles, _closest, _pair_d2, check_mesh
 from core.shapes import box_mesh, icosphere
 from core.voronoi import cone_extent, edge_regions, face_regions, scan, vertex_regions
 from core.io import read_mesh
 from core.parallel import map_chunks
+from reference import mesh_distance, point_triangle_d2
 
 
 def brute_all(v, f, g):
     """Distance of every voxel of g to the nearest triangle, over all triangles."""
-    tri = Triangles(*check_mesh(v, f))
+    v, f = check_mesh(v, f)
     p = g.index_to_world(np.indices(g.shape).reshape(3, -1).T)
-    ids = np.arange(len(tri))[:, None]
-    parts = map_chunks(lambda q: _pair_d2(tri, ids, q[None, :, 0], q[None, :, 1], q[None, :, 2]).min(axis=0),
-                       np.array_split(p, max(1, len(p) // 2000)))
-    return np.sqrt(np.concatenate(parts))
+    return np.concatenate(map_chunks(lambda q: mesh_distance(v, f, q), np.array_split(p, 2)))
 
 
 def grid_plane(n=10, z=None):
@@ -165,7 +164,7 @@ def test_regions_cover_the_band_of_random_soups(seed, n, layout):
     assert np.all(d[~inband] == np.float32(band))
 
 
-def test_the_visits_pair_distance_matches_the_tested_closest_point():
+def test_both_pair_distance_kernels_match_an_independent_reference():
     rng = np.random.default_rng(5)
     v = rng.normal(size=(40, 3))
     f = rng.integers(0, 40, (60, 3))
@@ -175,5 +174,7 @@ def test_the_visits_pair_distance_matches_the_tested_closest_point():
     tri = Triangles(*check_mesh(v, f))
     t = rng.integers(0, len(f), 5000)
     p = rng.normal(size=(5000, 3)) * 2
-    d2 = _pair_d2(tri, t, p[:, 0], p[:, 1], p[:, 2])
-    np.testing.assert_allclose(d2, _closest(tri, t, p)[0], rtol=1e-9, atol=1e-12)
+    v, f = check_mesh(v, f)
+    truth = point_triangle_d2(p, v[f[t, 0]], v[f[t, 1]], v[f[t, 2]])
+    np.testing.assert_allclose(_pair_d2(tri, t, p[:, 0], p[:, 1], p[:, 2]), truth, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(_closest(tri, t, p)[0], truth, rtol=1e-9, atol=1e-12)

@@ -205,29 +205,85 @@ def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
     assert vol.is_sequence and vol.frame_start == 3 and vol.frame_duration == 2
 
 
-def test_clip_object_and_other_preset_reach_core(suzanne, fresh):
-    bpy.ops.mesh.primitive_plane_add(size=4.0, location=(0, 0, 0.2))
-    plane = bpy.context.active_object
+def test_scene_dict_is_the_mapping_written_out(fresh):
+    """Settings -> core's scene dict, against the dict expected, written out here."""
+    import math
     bpy.ops.object.select_all(action="DESELECT")
-    suzanne.select_set(True)
-    plane.select_set(True)  # the clip object is never part of the source
+    bpy.ops.mesh.primitive_cube_add(size=2.0, location=(1.0, 2.0, 3.0))
+    cube = bpy.context.active_object
+    bpy.ops.object.empty_add(type="SPHERE", location=(0.0, 0.0, 1.0))
+    empty = bpy.context.active_object
+    empty.empty_display_size = 0.5
+    bpy.ops.object.select_all(action="DESELECT")
+    cube.select_set(True)
+    cam = bpy.context.scene.camera
+    cam.location, cam.rotation_euler = (0.0, -10.0, 0.0), (math.pi / 2, 0.0, 0.0)  # looks along +y
+    cam.data.lens, cam.data.sensor_width, cam.data.sensor_fit = 50.0, 36.0, "AUTO"
+    bpy.context.view_layer.update()
     ht = bpy.context.scene.hypertexture
-    ht.clip_object = plane
-    ht.other_preset = "melt"
-    ht.blend = 0.3
+    ht.preset = "noise"
+    ht.frequency = 6.0        # differs from the preset's 8: sent
+    ht.amplitude = 0.05       # the preset's own: not sent
+    ht.seed = 3
+    ht.resolution = 40
+    ht.auto_radii = False
+    ht.r_inner, ht.r_outer = -0.1, 0.2
+    ht.width, ht.height = 60, 30
+    ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
+    ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "SPHERE", True
+    ht.other_preset, ht.blend = "melt", 0.25
+    got = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    src = got.pop("source")
+    assert src["type"] == "mesh" and len(src["faces"]) == 12
+    corners = np.array([[x, y, z] for x in (0, 2) for y in (1, 3) for z in (2, 4)], dtype=float)
+    np.testing.assert_allclose(np.unique(np.round(src["vertices"], 9), axis=0), corners, atol=1e-6)
+    cam_d = got.pop("camera")
+    half_w = math.atan(18 / 50)
+    assert cam_d["type"] == "perspective"
+    assert cam_d["fov"] == pytest.approx(math.degrees(2 * math.atan(math.tan(half_w) / 2)))
+    np.testing.assert_allclose(cam_d["position"], [0, -10, 0], atol=1e-6)
+    np.testing.assert_allclose(np.subtract(cam_d["target"], cam_d["position"]), [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(cam_d["up"], [0, 0, 1], atol=1e-6)
+    (layer,) = got.pop("layers")
+    assert layer["texture"] == {"preset": "melt"} and layer["blend"] == pytest.approx(0.25)
+    clip = layer["clip"]
+    # Invert on: the main texture outside the sphere, so the layer (melt) takes the inside.
+    assert clip["type"] == "sphere" and clip["invert"] is False
+    np.testing.assert_allclose(clip["center"], [0, 0, 1])
+    assert clip["radius"] == pytest.approx(0.5)
+    assert got == {"texture": {"preset": "noise", "frequency": 6.0}, "seed": 3, "field": {"resolution": 40},
+                   "image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
+                   "march": {"skip": False, "jitter": False, "step_voxels": 0.5},
+                   "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2)}
+
+
+@pytest.mark.parametrize("shape", ["PLANE", "SPHERE", "BOX", "MESH"])
+@pytest.mark.parametrize("invert", [False, True])
+def test_clip_objects_texture_the_side_they_should(suzanne, fresh, shape, invert):
+    """Geometry, not just the type: the main texture applies inside the clip object (above
+    its XY plane for PLANE), the other side's layer outside; Invert swaps them."""
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.6, 0.0, 0.0))
+    clip_obj = bpy.context.active_object
+    clip_obj.rotation_euler = (0.0, 0.0, 0.3)
+    suzanne.select_set(True)  # both selected: the clip object is never part of the source
+    ht = bpy.context.scene.hypertexture
+    ht.clip_object, ht.clip_shape, ht.clip_invert = clip_obj, shape, invert
+    ht.other_preset, ht.blend = "melt", 0.0
+    bpy.context.view_layer.update()
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    suzanne.data.calc_loop_triangles()
+    assert len(scene["source"]["faces"]) == len(suzanne.data.loop_triangles)
     (layer,) = scene["layers"]
-    assert layer["clip"]["type"] == "plane" and layer["clip"]["invert"] is True
-    np.testing.assert_allclose(layer["clip"]["normal"], [0, 0, 1], atol=1e-9)
-    assert layer["clip"]["offset"] == pytest.approx(-0.2)
-    assert layer["texture"] == {"preset": "melt"} and layer["blend"] == pytest.approx(0.3)
-    n_suzanne = len(suzanne.data.polygons)
-    assert len(scene["source"]["faces"]) < 2 * n_suzanne + 2  # no plane triangles in the source
-    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
-    for shape in ("SPHERE", "BOX", "MESH"):
-        ht.clip_shape = shape
-        clip = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["layers"][0]["clip"]
-        assert clip["type"] == shape.lower()
+    assert layer["clip"]["type"] == shape.lower()
+    core = fresh.core
+    grid = core.grid.Grid(np.zeros((24, 24, 24), np.float32), (0.1, 0.1, 0.1), (-1.2, -1.2, -0.6))
+    weight = core.control.clip_weight(layer, grid, grid.bounds(), core.cache.FieldCache(), "clip")
+    if shape == "PLANE":
+        main_side, other_side = [0.6, 0.0, 0.3], [0.6, 0.0, -0.3]
+    else:  # inside the cube (and its sphere, its box), and well outside all of them
+        main_side, other_side = [0.6, 0.1, 0.05], [-0.6, 0.3, 0.0]
+    w = weight(np.array([main_side, other_side]))  # the layer's weight: 1 where "other" applies
+    assert w.tolist() == ([1.0, 0.0] if invert else [0.0, 1.0])
 
 
 def test_blender_camera_maps_onto_core(fresh):
@@ -284,7 +340,7 @@ def test_radii_out_of_order(suzanne):
     ht = bpy.context.scene.hypertexture
     ht.auto_radii = False
     ht.r_inner, ht.r_outer = 0.3, 0.1
-    assert "r_inner (0.3) must be smaller than r_outer (0.1)" in _error(bpy.ops.hypertexture.render_image)
+    assert "r_inner must be smaller than r_outer, got r_inner=0.3" in _error(bpy.ops.hypertexture.render_image)
 
 
 def test_unwritable_output_path_writes_nothing(suzanne, tmp_path):

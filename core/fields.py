@@ -1,0 +1,157 @@
+"""Sources and their distance fields: what a scene's object is, and the field it needs.
+
+A source type is declared once in ``SOURCES``: how to check its dict and how to load it
+into a mesh (vertices, faces) or a volume (a ``Grid``). ``build_field`` then computes the
+signed distance field only where the textures can reach (r_outer plus the largest
+displacement), exact where the soft object reads it, and caches it (``core.cache``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field as _dc_field
+
+import numpy as np
+
+from . import io, shapes
+from .cache import FieldCache, fingerprint
+from .distance import distance_field, segment
+from .grid import Grid
+from .mesh import mesh_distance_field
+from .soft import check_radii
+from .texture import displacement_bound, exact_reach, to_world
+from .triangles import check_mesh
+
+SHAPES = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3), "box": shapes.box_mesh}
+
+
+@dataclass(frozen=True)
+class SourceType:
+    """``check(src)`` raises on a bad source dict; ``load(src)`` -> ("mesh", (V, F)) or ("volume", Grid)."""
+    check: object
+    load: object
+
+
+def _check_shape(src):
+    if src.get("name", "dodecahedron") not in SHAPES:
+        raise ValueError(f"source.name must be one of {sorted(SHAPES)}, got {src.get('name')!r}")
+
+
+def _check_mesh(src):
+    if not src.get("path") and src.get("vertices") is None:
+        raise ValueError("a mesh source needs a 'path' or 'vertices' and 'faces'")
+
+
+def _check_volume(src):
+    if not src.get("path"):
+        raise ValueError("source.path is required for a volume source")
+    if src.get("threshold") is None:
+        raise ValueError("source.threshold is required for a volume source")
+
+
+def _load_volume(src):
+    g = io.read_volume(src["path"], **(src.get("raw") or {}))
+    if src.get("isotropic"):
+        g = Grid(g.values, (1.0, 1.0, 1.0), g.origin)
+    return "volume", g
+
+
+SOURCES = {
+    "shape": SourceType(_check_shape, lambda src: ("mesh", SHAPES[src.get("name", "dodecahedron")]())),
+    "mesh": SourceType(_check_mesh, lambda src: ("mesh", io.mesh_arrays(src, "source"))),
+    "volume": SourceType(_check_volume, _load_volume),
+}
+
+
+def check_source(src):
+    if not isinstance(src, dict) or src.get("type") not in SOURCES:
+        got = src.get("type") if isinstance(src, dict) else src
+        raise ValueError(f"source.type must be one of {', '.join(map(repr, SOURCES))}, got {got!r}")
+    SOURCES[src["type"]].check(src)
+
+
+def load_source(src):
+    """(kind, payload, lo, hi): ('mesh', (V, F)) or ('volume', Grid), and the object's box."""
+    kind, data = SOURCES[src["type"]].load(src)
+    if kind == "mesh":
+        v = check_mesh(*data)[0]
+        return kind, data, v.min(axis=0), v.max(axis=0)
+    idx = np.argwhere(segment(data.values, src["threshold"]))
+    if idx.size == 0:
+        raise ValueError("source.threshold leaves no object voxels in the volume")
+    lo, hi = data.index_to_world(idx.min(axis=0)), data.index_to_world(idx.max(axis=0))
+    return kind, data, np.minimum(lo, hi), np.maximum(lo, hi)
+
+
+def cached_source(src, cache):
+    return cache.get(("source", fingerprint(src)), lambda: load_source(src))
+
+
+@dataclass
+class Field:
+    """A distance field built for a scene (``build_field``), reusable across renders.
+
+    ``reach``: r_outer plus the largest displacement it was built for (the band is wider);
+    ``view``: the box the automatic camera frames; ``size``: the object's largest side (the
+    texture's object unit); ``box``: the object's own bounds.
+    """
+    grid: Grid
+    size: float
+    reach: float
+    view: tuple
+    box: tuple
+    memo: dict = _dc_field(default_factory=dict, repr=False)
+
+
+def radii(s, size):
+    """(r_inner, r_outer) in world units: the scene's, else the texture's r_outer times ``size``."""
+    r_inner = float(s.get("r_inner", 0.0))
+    r_outer = float(s.get("r_outer", r_inner + s["texture_resolved"]["r_outer"] * size))
+    return check_radii(r_inner, r_outer)
+
+
+def world_textures(s, size):
+    """World-scaled textures: the base, then each layer's."""
+    return [to_world(t, size) for t in [s["texture_resolved"]] + s["layers_resolved"]]
+
+
+def reach(s, size):
+    """(reach of the texture, reach the camera frames, distance up to which it reads d exactly)."""
+    r_inner, r_outer = radii(s, size)
+    texs = world_textures(s, size)
+    amax = max(displacement_bound(t) for t in texs)
+    return r_outer + amax, r_outer + 0.5 * amax, max([r_outer] + [exact_reach(t) for t in texs])
+
+
+def build_field(s, cache=None, needs=None):
+    """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
+
+    ``needs``: (band reach, framing reach, exact reach) to build for instead of the scene's
+    own (``reach``), e.g. the largest over an animation. Reuse the result as
+    ``render(scene, field=...)``.
+    """
+    cache = cache if cache is not None else FieldCache(capacity=2)
+    skey = fingerprint(s["source"])
+    kind, data, lo, hi = cached_source(s["source"], cache)
+    size = float((hi - lo).max())
+    band_reach, frame_reach, r_exact = needs if needs is not None else reach(s, size)
+    f = s["field"]
+    if kind == "volume":
+        h = float(data.spacing.min())  # a volume brings its own voxels
+    else:
+        h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * band_reach) / int(f.get("resolution", 96))
+    # The grid reaches a few voxels beyond the reach, so empty-space skipping has room to see
+    # (see core.render). Mesh distances are exact only where the soft object reads them
+    # (r_outer, or a fur filament's extent, plus the cells trilinear lookups and normals
+    # touch); beyond, a lower bound serves skipping.
+    band = band_reach + 8 * h
+    if kind == "mesh":
+        exact = max(r_exact, 0.0) + 3 * float(np.sqrt(3.0)) * h
+        pad = np.full(3, band)
+        grid = cache.get(("field", skey, h, band, exact), lambda: mesh_distance_field(
+            data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt"))
+    else:
+        grid = cache.get(("field", skey, band),
+                         lambda: distance_field(data, s["source"]["threshold"], band=band))
+    glo, ghi = grid.bounds()
+    c, half = (glo + ghi) / 2, (ghi - glo) / 2
+    pad = np.maximum(half - frame_reach, (ghi - glo) * 0.25)
+    return Field(grid, size, band_reach, (c - pad, c + pad), (lo, hi))

@@ -1,0 +1,192 @@
+"""Texture operations (the paper's DMFs, eq. 2), each declared once in ``OPS``.
+
+An operation states its parameters (``core.params.Param``: default, range, how lengths
+scale to world units), its stage, its evaluation and what it means for the renderer:
+
+* ``stage`` "position": it moves the point at which the object is looked up (the paper's
+  "noise added to p"); ``evaluate(st, q, ctx) -> q``. Position steps run first, in order.
+* ``stage`` "density": it reshapes the density after eq. 14; ``evaluate(st, D, ctx) -> D``.
+* ``box(st) -> (lo, hi)``: the per-axis range of the offset q - p it can make (empty-space
+  skipping); offsets of successive steps add. ``bound(st)``: the largest distance it can
+  move a point or reach beyond the surface (the field's band). ``exact(st)``: the distance
+  from the surface up to which it reads the distance field directly (fur's filaments).
+
+``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
+chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
+operation, register an ``Op`` here; validation, world scaling, bounds, the command line's
+preset overrides and the add-on's panel follow from its declaration.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dmf
+from .noise import NOISE_PEAK, fractal, hash01, noise, turbulence
+from .params import Param
+
+AXES = {"x": 0, "y": 1, "z": 2}
+WARP_KINDS = ("noise", "turbulence", "fractal")
+
+
+def _zero(_st):
+    return np.zeros(3), np.zeros(3)
+
+
+@dataclass(frozen=True)
+class Op:
+    name: str
+    params: dict
+    stage: str
+    evaluate: object
+    box: object = _zero
+    bound: object = lambda st: 0.0
+    exact: object = lambda st: 0.0
+    doc: str = ""
+    shared: tuple = field(default=())  # parameters a preset override sets on every such step
+
+
+OPS = {}
+
+
+def register(op):
+    if op.name in OPS:
+        raise ValueError(f"texture operation {op.name!r} is registered twice")
+    OPS[op.name] = op
+    return op
+
+
+# ---- warp: noise, turbulence or fractal noise added to p (Fig. 4a-d) ----------------------
+
+def _warp_peak(st):
+    """Largest offset one warp step gives one component: amplitude times the noise's peak."""
+    sum_peak = 1.0 if st["kind"] == "noise" else 2.0 - 2.0 ** (1.0 - np.ceil(st["octaves"]))  # 1, 1/2, ...
+    return st["amplitude"] * NOISE_PEAK * sum_peak
+
+
+def _warp_axes(st):
+    return [0, 1, 2] if st["axes"] == "xyz" else [AXES[st["axes"]]]
+
+
+def _warp_box(st):
+    lo, hi = np.zeros(3), np.zeros(3)
+    peak = _warp_peak(st)
+    for c in _warp_axes(st):
+        if st["kind"] == "turbulence":  # a sum of |noise|: one-sided
+            lo[c] += min(0.0, st["sign"] * peak)
+            hi[c] += max(0.0, st["sign"] * peak)
+        else:
+            lo[c] -= abs(st["sign"]) * peak
+            hi[c] += abs(st["sign"]) * peak
+    return lo, hi
+
+
+def _warp(st, p, ctx):
+    a = st["amplitude"] * st["sign"]
+    out = p.copy()
+    for c in _warp_axes(st):
+        q = p * st["frequency"] + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * ctx.index)  # decorrelate
+        if st["kind"] == "noise":
+            n = noise(q, ctx.seed, np.float32)
+        elif st["kind"] == "turbulence":
+            n = turbulence(q, st["octaves"], ctx.seed, np.float32)
+        else:
+            n = fractal(q, st["octaves"], ctx.seed, np.float32)
+        out[:, c] += a * n
+    return out
+
+
+register(Op("warp", {
+    "kind": Param("noise", kind="choice", choices=WARP_KINDS),
+    "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, object units"),
+    "frequency": Param(1.0, 0, 1e6, world="inverse", doc="noise cycles per object unit"),
+    "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in"),
+    "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
+    "sign": Param(1.0, -1, 1),
+}, "position", _warp, box=_warp_box,
+    bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1),
+    shared=("frequency", "amplitude", "octaves"),
+    doc="noise (Fig. 4a), turbulence (fire, 4d) or fractal noise (4c) added to p; one axis: melting (4b)"))
+
+
+# ---- density shaping: bias, gain (eqs. 4-5), Schlick's forms, a scale ---------------------
+
+def _shaping(name, key, fn, doc):
+    register(Op(name, {key: Param(lo=0, hi=1)}, "density", lambda st, D, ctx: fn(st[key], D), doc=doc))
+
+
+_shaping("bias", "b", dmf.bias, "D^(ln b / ln 1/2), eq. 4")
+_shaping("gain", "g", dmf.gain, "two bias curves, eq. 5")
+_shaping("schlick_bias", "a", dmf.schlick_bias, "Schlick's rational bias")
+_shaping("schlick_gain", "a", dmf.schlick_gain, "Schlick's rational gain")
+register(Op("scale", {"k": Param(lo=0, hi=1e6)}, "density",
+            lambda st, D, ctx: np.clip(D * st["k"], 0.0, 1.0), doc="D times k, clamped"))
+
+
+# ---- sine bands ---------------------------------------------------------------------------
+
+def _sine(st, D, ctx):
+    s = np.sin(2 * np.pi * (st["frequency"] * ctx.p[:, AXES[st["axis"]]] + st["phase"]))
+    return D * (1.0 - st["depth"] * (1.0 - s) / 2.0)
+
+
+register(Op("sine", {
+    "axis": Param("z", kind="choice", choices=tuple(AXES)),
+    "frequency": Param(1.0, 0, 1e6, world="inverse"),
+    "depth": Param(0.5, 0, 1),
+    "phase": Param(0.0, -1e6, 1e6, doc="in turns: 0.25 makes it a cosine"),
+}, "density", _sine, doc="bands: D *= 1 - depth (1 - sin) / 2"))
+
+
+# ---- curled fur (Fig. 4e) -------------------------------------------------------------------
+
+def fur_reach(st):
+    """How far a fur step's filaments reach from the surface."""
+    return st["length"] + st["radius"]
+
+
+def _fur_box(st):
+    r = fur_reach(st)
+    return np.full(3, -r), np.full(3, r)
+
+
+def _fur(st, D, ctx):
+    """Filaments grown along the normal from random surface roots.
+
+    Roots: one random point per cell of a lattice of pitch ``spacing`` (the 8 cells around
+    the point's foot on the surface are searched), projected onto the tangent plane there.
+    A filament rises along the normal n; with ``curl`` it winds round its root (radius
+    growing with height h, ``curl`` turns per unit length). Density is a Gaussian of the
+    distance to the filament axis (``radius``), tapering to 0 at ``length``.
+    """
+    p, seed = ctx.p, ctx.seed
+    lam, L, rho, curl = st["spacing"], st["length"], st["radius"], st["curl"]
+    grad = ctx.gradient(p)
+    n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
+    h = np.clip(np.nan_to_num(ctx.distance(p), nan=L), 0.0, None)
+    foot = p - h[:, None] * n
+    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
+    t2 = np.cross(n, t1)
+    ang = 2 * np.pi * curl * h
+    wind = (0.5 * lam * np.minimum(h / L, 1.0))[:, None] * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
+    base = np.floor(foot / lam - 0.5).astype(np.int64)
+    best = np.full(len(p), np.inf)
+    for corner in np.ndindex(2, 2, 2):
+        cell = base + np.array(corner)
+        root = (cell + hash01(cell, seed)) * lam
+        root -= np.einsum("ij,ij->i", root - foot, n)[:, None] * n  # onto the tangent plane
+        axis = root + h[:, None] * n + wind
+        best = np.minimum(best, np.einsum("ij,ij->i", p - axis, p - axis))
+    taper = np.clip(1.0 - h / L, 0.0, 1.0)
+    return np.maximum(D, np.exp(-best / (rho * rho)) * taper)
+
+
+register(Op("fur", {
+    "spacing": Param(0.03, 1e-6, 10, world="length", doc="distance between roots"),
+    "length": Param(0.1, 1e-6, 10, world="length", doc="filament length"),
+    "radius": Param(0.006, 1e-7, 10, world="length", doc="filament radius"),
+    "curl": Param(0.0, -1e3, 1e3, world="inverse", doc="turns per unit length"),
+}, "density", _fur, box=_fur_box, bound=fur_reach, exact=fur_reach,
+    shared=("spacing", "length", "radius", "curl"), doc="curled fur, Fig. 4e"))

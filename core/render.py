@@ -1,0 +1,217 @@
+"""Rendering a scene: the medium of one frame, then an image (``render``) or a volume (``bake``).
+
+The medium is what both share: the validated scene, its distance field, the sampler
+(textures, layers, clips) and the empty-space skipping bound.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import animation, control
+from .cache import FieldCache, fingerprint
+from .fields import Field, build_field, cached_source, radii, reach, world_textures
+from .grid import Grid, swept_minimum
+from .march import auto_camera, camera_rays, march, ray_box
+from .noise import pixel_jitter
+from .schema import validate
+from .texture import displacement_bound, displacement_box, make_sampler
+
+
+class Cancelled(Exception):
+    """Raised by a progress callback to stop a render or bake; nothing is returned or written."""
+
+
+@dataclass
+class Medium:
+    """What render and bake share for one frame: the field, the sampler, the skip bound."""
+    s: dict
+    field: Field
+    sample: object
+    skip: object
+    sigma: float
+    step: float
+    r_inner: float
+    r_outer: float
+    amax: float
+    t_field: float
+
+
+def animation_reach(scene, s, size):
+    """(band, framing, exact) reach of a scene: over all its frames when it is animated."""
+    if not scene.get("animation"):
+        return reach(s, size)
+    out = [reach(validate(scene, fr), size) for fr in animation.frames(scene)]
+    return tuple(max(r[i] for r in out) for i in range(3))
+
+
+def _step(s, texs, h):
+    """The march step: the scene's (world units or voxels), else the texture's own in voxels."""
+    m = s["march"]
+    if m.get("step") is not None:
+        return float(m["step"])
+    if m.get("step_voxels") is not None:
+        return float(m["step_voxels"]) * h
+    return min(t["step"] for t in texs) * h
+
+
+def _skip(field, boxes, r_outer):
+    """Empty-space skipping (Hart 1996): a safe distance from p to anywhere D can be non-zero.
+
+    D(p) > 0 needs the trilinear field below r_outer at q = p + b for an offset b in the
+    textures' displacement box B, so at a grid corner c of q's cell, which is exact there;
+    d is 1-Lipschitz, so for |x - p| <= t some point of p + B (widened by a cell) lies within
+    r_outer + t of the surface. ``swept_minimum`` G holds, at each voxel, the minimum of the
+    field over that box widened by three cells in all (the cells of p, of p + b and of its
+    nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
+    corners of p's cell and hence at their trilinear mean. Jumping t <= G(p) - |h| - r_outer
+    is therefore safe.
+    """
+    grid = field.grid
+    key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
+    slack = float(np.linalg.norm(grid.spacing))
+
+    def skip(p):
+        if key not in field.memo:
+            field.memo[key] = swept_minimum(grid, key[0], key[1])
+        d = field.memo[key].sample(p)
+        return np.where(np.isnan(d), 0.0, d - r_outer - slack)
+    return skip
+
+
+def medium(scene, frame=None, field=None, cache=None, light=None):
+    """The ``Medium`` of ``scene`` at ``frame`` (building or reusing its field)."""
+    cache = cache if cache is not None else FieldCache(capacity=4)
+    s = validate(scene, frame)
+    t0 = time.perf_counter()
+    if field is None:
+        _, _, lo, hi = cached_source(s["source"], cache)
+        size = float((hi - lo).max())
+        # Every frame of an animation needs the same reach (all frames'): find it once.
+        needs = cache.memo(("reach", fingerprint(scene), size), lambda: animation_reach(scene, s, size))
+        field = build_field(s, cache, needs)
+    t_field = time.perf_counter() - t0
+    grid = field.grid
+    r_inner, r_outer = radii(s, field.size)
+    texs = world_textures(s, field.size)
+    amax = max(displacement_bound(t) for t in texs)
+    if r_outer + amax > field.reach * (1 + 1e-9):
+        raise ValueError(f"the field given was built for a reach of {field.reach:.4g} but this scene needs "
+                         f"{r_outer + amax:.4g} (r_outer + displacement): build it for this scene")
+    h = float(grid.spacing.min())
+
+    def gradient(p):
+        e = 0.5 * h
+        g = np.empty_like(p)
+        for i in range(3):
+            dp = np.zeros(3)
+            dp[i] = e
+            a, b = grid.sample(p + dp), grid.sample(p - dp)
+            g[:, i] = np.nan_to_num(a - b) / (2 * e)
+        return g
+
+    seed = int(s.get("seed", 0))
+    light = light if light is not None else s.get("light")
+    normal_step = 0.5 * h if (light or {}).get("normals", "density") == "density" else None
+
+    def sampler(t):
+        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step)
+
+    def sigma(t):
+        return t["opacity"] / (r_outer - r_inner)
+
+    sample = sampler(texs[0])
+    if s.get("layers"):
+        lo, hi = field.box
+        need = (lo - field.reach, hi + field.reach)
+        layers = [(control.clip_weight(layer, grid, need, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
+                  for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
+        sample = control.layered_sampler(sample, sigma(texs[0]), layers)
+    skip = _skip(field, [displacement_box(t) for t in texs], r_outer)
+    return Medium(s, field, sample, skip, sigma(texs[0]), _step(s, texs, h), r_inner, r_outer, amax, t_field)
+
+
+def render(scene, field=None, frame=None, cache=None, progress=None):
+    """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
+
+    ``field``: an optional ``build_field`` result to reuse (same source and field settings,
+    built for at least this scene's reach); ``cache``: a ``FieldCache`` shared between calls,
+    so fields are built once per source, voxel size and band; ``progress(fraction)`` is
+    called as rays finish and may raise ``Cancelled``.
+    """
+    md = medium(scene, frame, field, cache)
+    s, grid = md.s, md.field.grid
+    m = s["march"]
+    lo, hi = grid.bounds()
+    cam = s.get("camera") or auto_camera(*md.field.view)
+    W, H = s["image"]["width"], s["image"]["height"]
+    org, dirs = camera_rays(cam, W, H)
+    tn, tf = ray_box(org, dirs, lo, hi)
+    jit = pixel_jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
+    t1 = time.perf_counter()
+    rgba, stats = march(org, dirs, tn, tf, md.sample, md.step, md.skip if m.get("skip", True) else None, jit,
+                        float(m.get("epsilon", 1e-3)), md.sigma, progress=progress)
+    t_march = time.perf_counter() - t1
+    img = rgba.reshape(H, W, 4)
+    bg = s["image"].get("background")
+    if bg is not None:
+        img = img.copy()
+        img[..., :3] += (1.0 - img[..., 3:4]) * np.asarray(bg, dtype=np.float64)
+        img[..., 3] = 1.0
+    else:  # straight alpha for files
+        a = img[..., 3:4]
+        img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
+    info = {"field_seconds": md.t_field, "march_seconds": t_march, "samples": stats["samples"],
+            "skipped": stats["skipped"], "steps": stats["steps"], "grid": grid.shape,
+            "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
+            "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
+    return img.astype(np.float32), info
+
+
+def bake(scene, field=None, frame=None, cache=None, progress=None, chunk=1 << 18):
+    """The hypertexture as a volume on the field's voxels, for a volume renderer (OpenVDB).
+
+    Returns (density, colour, info): ``density`` a Grid of float32 extinction per world unit
+    (sigma * D, so a volume shader of density 1 gives the optical depth ``render`` uses),
+    ``colour`` a float32 (nz, ny, nx, 3) array: the emission of emissive (ramp) textures,
+    else the unlit albedo (the volume renderer does the lighting). Voxels the skip bound
+    proves empty are set to 0 without evaluating the texture.
+    """
+    light = {**(validate(scene, frame).get("light") or {}), "ambient": 1.0, "normals": "field"}
+    md = medium(scene, frame, field, cache, light=light)
+    grid = md.field.grid
+    t1 = time.perf_counter()
+    n = int(np.prod(grid.shape))
+    ext = np.zeros(n, np.float32)
+    rgb = np.zeros((n, 3), np.float32)
+    idx = np.stack(np.unravel_index(np.arange(n), grid.shape), axis=1)
+    pts = grid.index_to_world(idx.astype(np.float64))
+    live = np.flatnonzero(md.skip(pts) <= 0)
+    del idx
+    for k in range(0, len(live), chunk):
+        if progress is not None:
+            progress(k / max(len(live), 1))
+        sel = live[k:k + chunk]
+        out = md.sample(pts[sel])
+        ext[sel] = out[2] if len(out) > 2 else md.sigma * out[0]
+        rgb[sel] = out[1]
+    if progress is not None:
+        progress(1.0)
+    density = Grid(ext.reshape(grid.shape), grid.spacing, grid.origin)
+    info = {"field_seconds": md.t_field, "bake_seconds": time.perf_counter() - t1, "voxels": n,
+            "evaluated": int(len(live)), "grid": grid.shape, "voxel_size": float(grid.spacing.min())}
+    return density, rgb.reshape(grid.shape + (3,)), info
+
+
+def render_frames(scene, cache=None, frames=None, progress=None):
+    """Render an animated scene frame by frame: yields (frame, rgba, info).
+
+    Every frame renders exactly as ``render(scene, frame=N)`` alone would; the distance
+    field is built once (for the largest reach of any frame) and shared.
+    """
+    cache = cache if cache is not None else FieldCache(capacity=4)
+    for fr in (frames if frames is not None else animation.frames(scene)):
+        img, info = render(scene, frame=fr, cache=cache, progress=progress)
+        yield fr, img, info

@@ -1,0 +1,146 @@
+"""The scene description's schema: defaults, merging, and validation (see ``core.scene``).
+
+``validate(scene, frame)`` fills the defaults, checks every part and resolves the textures
+(a preset with overrides, or a chain) into checked texture dicts: ``texture_resolved`` and
+``layers_resolved``. Errors are ValueErrors naming the field and the allowed values.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from . import animation, presets
+from .control import BARE, validate_clip
+from .fields import check_source
+from .params import check
+from .texture import LIGHT_PARAMS, validate_texture
+
+DEFAULT = {
+    "source": {"type": "shape", "name": "dodecahedron"},
+    "field": {"resolution": 96},
+    "texture": {"preset": "fire"},
+    "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},
+    "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
+    "seed": 0,
+}
+KEYS = {"source", "field", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+        "march", "seed", "animation"}
+_WHOLE = ("source", "texture", "camera", "layers")  # replaced as a whole, never merged key by key
+
+
+def default_scene():
+    return copy.deepcopy(DEFAULT)
+
+
+def merge(base, over):
+    """``over`` on top of ``base``, dicts merged key by key except the ``_WHOLE`` parts."""
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k not in _WHOLE:
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def resolve_texture(tex):
+    """A texture spec (preset name with overrides, or a full chain) -> a checked texture dict."""
+    if tex is None:
+        tex = BARE
+    if not isinstance(tex, dict):
+        raise ValueError(f"a texture must be a dict (a preset name with overrides, or a chain), got {tex!r}")
+    if "preset" in tex:
+        over = {k: v for k, v in tex.items() if k != "preset"}
+        return validate_texture(presets.load(tex["preset"], **over))
+    return validate_texture(tex)
+
+
+def _validate_layers(layers):
+    if not isinstance(layers, list):
+        raise ValueError("layers must be a list of {texture, clip, blend} objects")
+    out = []
+    for i, layer in enumerate(layers):
+        if not isinstance(layer, dict) or "clip" not in layer:
+            raise ValueError(f"layers[{i}] must be an object with a 'clip' surface (and a texture, a blend width)")
+        unknown = set(layer) - {"texture", "clip", "blend"}
+        if unknown:
+            raise ValueError(f"layers[{i}]: unknown key(s) {sorted(unknown)}; known: blend, clip, texture")
+        validate_clip(layer["clip"])
+        try:
+            width = float(layer.get("blend", 0.0))
+        except (TypeError, ValueError):
+            width = np.nan
+        if not (np.isfinite(width) and width >= 0):
+            raise ValueError(f"layers[{i}].blend must be a width >= 0 in world units (0: a hard clip), "
+                             f"got {layer.get('blend')!r}")
+        out.append(resolve_texture(layer.get("texture")))
+    return out
+
+
+def _validate_camera(cam):
+    if not isinstance(cam, dict):
+        raise ValueError("camera must be an object with position and target")
+    if cam.get("type", "perspective") not in ("perspective", "orthographic"):
+        raise ValueError(f"camera.type must be 'perspective' or 'orthographic', got {cam.get('type')!r}")
+    for key in ("position", "target") + (("up",) if "up" in cam else ()):
+        v = cam.get(key)
+        if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(np.isfinite(float(x)) for x in v)):
+            raise ValueError(f"camera.{key} must be 3 finite numbers (x, y, z), got {v!r}")
+    if not 0 < float(cam.get("fov", 40.0)) < 180:
+        raise ValueError(f"camera.fov must lie in (0, 180) degrees, got {cam.get('fov')}")
+
+
+def _validate_light(light):
+    if not isinstance(light, dict):
+        raise ValueError("light must be an object (direction, ambient, rgb, normals)")
+    full = check(LIGHT_PARAMS, light, "light")
+    if not np.linalg.norm(full["direction"]) > 0:
+        raise ValueError(f"light: 'direction' must not be zero, got {light.get('direction')!r}")
+
+
+def _validate_output(s):
+    img = s["image"]
+    for key in ("width", "height"):
+        v = img.get(key)
+        if not isinstance(v, int) or not 1 <= v <= 16384:
+            raise ValueError(f"image.{key} must be a whole number from 1 to 16384, got {v!r}")
+    f = s["field"]
+    if "voxel_size" in f and not (float(f["voxel_size"]) > 0):
+        raise ValueError(f"field.voxel_size must be > 0, got {f['voxel_size']}")
+    if "voxel_size" not in f and not (8 <= int(f.get("resolution", 96)) <= 1024):
+        raise ValueError(f"field.resolution must be from 8 to 1024, got {f.get('resolution')}")
+    m = s["march"]
+    if m.get("step") is not None and not float(m["step"]) > 0:
+        raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
+    if m.get("step_voxels") is not None and not 0.01 <= float(m["step_voxels"]) <= 100:
+        raise ValueError(f"march.step_voxels must lie in [0.01, 100] (voxels), got {m['step_voxels']}")
+    if not 0 < float(m.get("epsilon", 1e-3)) < 1:
+        raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
+
+
+def static(scene):
+    """The scene without its animation."""
+    return {k: v for k, v in scene.items() if k != "animation"}
+
+
+def validate(scene, frame=None):
+    """Fill defaults and check a scene (at ``frame``, if animated); raises ValueError naming the bad field."""
+    if not isinstance(scene, dict):
+        raise ValueError(f"a scene must be a JSON object (dict), got {type(scene).__name__}")
+    unknown = set(scene) - KEYS
+    if unknown:
+        raise ValueError(f"unknown scene key(s) {sorted(unknown)}; known: {sorted(KEYS)}")
+    if scene.get("animation"):
+        start, _ = animation.validate_animation(scene["animation"], merge(DEFAULT, static(scene)))
+        scene = animation.scene_at(merge(DEFAULT, scene), start if frame is None else frame)
+    s = merge(DEFAULT, static(scene))
+    check_source(s["source"])
+    _validate_output(s)
+    if s.get("camera") is not None:
+        _validate_camera(s["camera"])
+    if s.get("light") is not None:
+        _validate_light(s["light"])
+    s["texture_resolved"] = resolve_texture(s["texture"])
+    s["layers_resolved"] = _validate_layers(s.get("layers", []))
+    return s

@@ -1,0 +1,156 @@
+"""Generalized winding numbers of triangle meshes (Jacobson et al., SIGGRAPH 2013).
+
+w(x) = sum of the triangles' signed solid angles seen from x, over 4 pi: 1 inside a closed
+mesh, 0 outside, and a smooth answer for open meshes and soups. Large meshes use Barill et
+al.'s dipole far field ("Fast winding numbers for soups and clouds", SIGGRAPH 2018) over a
+kd-tree of triangle clusters.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .parallel import map_chunks
+
+
+def solid_angle(tri, idx, x):
+    """Signed solid angle of triangles ``idx`` seen from points x (broadcast), van Oosterom-Strackee.
+
+    Written out per component: about three times faster than cross/einsum on (k, m, 3).
+    """
+    A, B, C = tri.a[idx], tri.b[idx], tri.c[idx]
+    ax, ay, az = A[..., 0] - x[..., 0], A[..., 1] - x[..., 1], A[..., 2] - x[..., 2]
+    bx, by, bz = B[..., 0] - x[..., 0], B[..., 1] - x[..., 1], B[..., 2] - x[..., 2]
+    cx, cy, cz = C[..., 0] - x[..., 0], C[..., 1] - x[..., 1], C[..., 2] - x[..., 2]
+    la = np.sqrt(ax * ax + ay * ay + az * az)
+    lb = np.sqrt(bx * bx + by * by + bz * bz)
+    lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+    num = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc
+    den += (bx * cx + by * cy + bz * cz) * la
+    den += (cx * ax + cy * ay + cz * az) * lb
+    return 2.0 * np.arctan2(num, den)
+
+
+def winding_number(tri, points, exclude=None, exact_below=2048):
+    """Generalized winding number of the mesh at points (k, 3).
+
+    ``exclude`` (k,) names a triangle to leave out per point (a point on a triangle's
+    interior would otherwise see +-2 pi from it; its principal value is 0), or -1.
+    Exact sum of solid angles for small meshes; for larger ones, triangle clusters far
+    from a point (distance > 2 cluster radii) contribute their dipole term
+    (Barill et al., "Fast winding numbers for soups and clouds", SIGGRAPH 2018), over a
+    tree of clusters (``WindingTree``, built once per ``Triangles``).
+    """
+    x = np.asarray(points, dtype=np.float64)
+    m = len(tri)
+    out = np.zeros(x.shape[0])
+    ex = np.full(x.shape[0], -1) if exclude is None else np.asarray(exclude)
+    if m <= exact_below:
+        step = max(1, 2_000_000 // m)
+        ids = np.arange(m)
+
+        def exact(i):
+            om = solid_angle(tri, ids[None, :], x[i:i + step, None, :])
+            om[ids[None, :] == ex[i:i + step, None]] = 0.0
+            out[i:i + step] = om.sum(axis=1)
+
+        map_chunks(exact, range(0, x.shape[0], step))
+        return out / (4 * np.pi)
+    tree = tri.tree()
+    step = 4096
+
+    def clustered(i):
+        out[i:i + step] = tree.solid_angle_sum(tri, x[i:i + step], ex[i:i + step])
+
+    map_chunks(clustered, range(0, x.shape[0], step))
+    return out / (4 * np.pi)
+
+
+class WindingTree:
+    """Triangle clusters for fast winding numbers: a balanced kd-tree over the centroids
+    (each node split at its median along its longest side, down to ``leaf`` triangles),
+    kept every ``step`` levels, so a node has 2**step children. Each cluster keeps its
+    area-weighted centre, its summed area vector (the dipole moment) and the distance
+    from the centre to its farthest vertex."""
+
+    def __init__(self, tri, leaf=4, step=2):
+        m = len(tri)
+        cen = tri.centroid
+        perm = np.arange(m)
+        depth = int(np.ceil(np.log2(max(m / leaf, 1))))
+        for level in range(depth):  # a level of the tree per pass, all nodes at once
+            bounds = self._bounds(level, m)
+            node = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+            c = cen[perm]
+            side = np.maximum.reduceat(c, bounds[:-1]) - np.minimum.reduceat(c, bounds[:-1])
+            perm = perm[np.lexsort((c[np.arange(m), np.argmax(side, axis=1)[node]], node))]
+        self.perm, self.m = perm, m
+        area = 0.5 * tri.n[perm]
+        w = np.sqrt(np.einsum("ij,ij->i", area, area)) + 1e-300
+        self.levels = []
+        for level in range(depth % step, depth + 1, step):
+            bounds = self._bounds(level, m)
+            node = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+            C = np.add.reduceat(w[:, None] * cen[perm], bounds[:-1]) / np.add.reduceat(w, bounds[:-1])[:, None]
+            reach = np.linalg.norm(tri.verts[perm] - C[node][:, None], axis=2).max(axis=1)
+            self.levels.append((level, bounds, C, np.add.reduceat(area, bounds[:-1]),
+                                np.maximum.reduceat(reach, bounds[:-1])))
+
+    @staticmethod
+    def _bounds(level, m):
+        """Node ranges in the permutation at a level: 2**level near-equal runs."""
+        n = min(1 << level, m)
+        return (np.arange(n + 1) * m) // n
+
+    def solid_angle_sum(self, tri, x, exclude):
+        """Sum of the solid angles of all triangles seen from each point (k, 3)."""
+        k = x.shape[0]
+        acc = np.zeros(k)
+        n0 = self.levels[0][1].size - 1
+        pt, node = np.repeat(np.arange(k), n0), np.tile(np.arange(n0), k)
+        for i, (level, bounds, C, area, reach) in enumerate(self.levels):
+            r = C[node] - x[pt]
+            dist = np.sqrt(np.einsum("ij,ij->i", r, r))
+            far = dist > 2.0 * reach[node]
+            dip = np.einsum("ij,ij->i", r[far], area[node[far]]) / dist[far] ** 3
+            acc += np.bincount(pt[far], weights=dip, minlength=k)
+            pt, node = pt[~far], node[~far]
+            if i + 1 < len(self.levels):
+                fan = 1 << (self.levels[i + 1][0] - level)
+                node = (node[:, None] * fan + np.arange(fan)).ravel()
+                pt = np.repeat(pt, fan)
+        size = np.diff(bounds)
+        width = int(size.max())
+        t = bounds[node][:, None] + np.arange(width)
+        keep = (np.arange(width) < size[node][:, None]).ravel()
+        t, pt = self.perm[t.ravel()[keep]], np.repeat(pt, width)[keep]
+        om = solid_angle(tri, t, x[pt])
+        om[t == exclude[pt]] = 0.0
+        return acc + np.bincount(pt, weights=om, minlength=k)
+
+
+_CLUSTER_ABOVE = 256  # faces: above, the sign's winding numbers use the tree (see _centroid_winding)
+
+
+def _centroid_winding(tri):
+    """Winding number at each triangle's centroid (from all the other triangles), and
+    whether the triangle is cut by another part of the mesh: points inside it near its
+    corners see a winding number other than its centroid's (self-intersections,
+    overlapping objects). Interior points, not vertices: at a vertex even a closed mesh
+    gives the corner's solid-angle fraction, not 1/2."""
+    m = len(tri)
+    own = np.arange(m)
+    # Clustered (fast) winding numbers even for small meshes: these values only meet
+    # thresholds (|w| > 1/2 for the side, a change of 1/4 for a cut), and the dipole far
+    # field stays within 0.06 of the exact sum (teapot 0.052, Spot 0.053, Suzanne 0.028,
+    # the pawn 0.058), flagging the same cut triangles on all of them (84 on the teapot).
+    wc = winding_number(tri, tri.centroid, exclude=own, exact_below=_CLUSTER_ABOVE)
+    if np.all(np.abs(np.abs(wc) - 0.5) < 0.1):
+        # Every centroid sits on a clean, closed surface (w = +-1/2): no part overlaps
+        # another by more than a triangle, so skip the per-corner test.
+        return wc, np.zeros(m, dtype=bool)
+    corners = 0.7 * tri.verts + 0.15 * (tri.verts.sum(axis=1, keepdims=True) - tri.verts)
+    wk = winding_number(tri, corners.reshape(-1, 3), exclude=np.repeat(own, 3),
+                        exact_below=_CLUSTER_ABOVE).reshape(m, 3)
+    cut = np.abs(wk - wc[:, None]).max(axis=1) > 0.25
+    return wc, cut
