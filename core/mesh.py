@@ -241,7 +241,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         # Near an open rim (w_t more than 0.1 from any k + 1/2; nested closed parts give
         # 3/2 and are fine) the triangle's own solid angle seen from a voxel a few cells
         # out is well short of 1/2 and nothing closes the surface to make up for it, so
-        # there every band voxel asks (teapot: 10 % of them), except those on the surface
+        # there every band voxel asks, except those on the surface
         # itself (within 1e-3 cells), where w is undefined.
         odd = cut[t]
         rim = np.abs(wc % 1.0 - 0.5) > 0.1

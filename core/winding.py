@@ -15,7 +15,7 @@ from .parallel import map_chunks
 def solid_angle(tri, idx, x):
     """Signed solid angle of triangles ``idx`` seen from points x (broadcast), van Oosterom-Strackee.
 
-    Written out per component: about three times faster than cross/einsum on (k, m, 3).
+    Written out per component: the (k, m, 3) temporaries of cross/einsum cost more than the arithmetic.
     """
     A, B, C = tri.a[idx], tri.b[idx], tri.c[idx]
     ax, ay, az = A[..., 0] - x[..., 0], A[..., 1] - x[..., 1], A[..., 2] - x[..., 2]
@@ -142,8 +142,8 @@ def _centroid_winding(tri):
     own = np.arange(m)
     # Clustered (fast) winding numbers even for small meshes: these values only meet
     # thresholds (|w| > 1/2 for the side, a change of 1/4 for a cut), and the dipole far
-    # field stays within 0.06 of the exact sum (teapot 0.052, Spot 0.053, Suzanne 0.028,
-    # the pawn 0.058), flagging the same cut triangles on all of them (84 on the teapot).
+    # field stays well within those margins of the exact sum on real meshes (tested
+    # against the exact sum; README's mesh section gives the figures).
     wc = winding_number(tri, tri.centroid, exclude=own, exact_below=_CLUSTER_ABOVE)
     if np.all(np.abs(np.abs(wc) - 0.5) < 0.1):
         # Every centroid sits on a clean, closed surface (w = +-1/2): no part overlaps

@@ -28,8 +28,7 @@ listed, after the slice-to-slice candidate:
 Ties: strict ``<`` everywhere with the fixed order above (the earlier candidate, and the
 voxel's own site first of all, wins a tie). The paper makes "no preference"; a strict
 rule is what reproduces its accuracy (``<=`` roughly doubles the incorrect voxels). We
-keep the listing order, slice candidate last: trying it first measured 1.03% / 0.49%
-incorrect voxels (VCVDT / 8VCVDT) on the CThead against 1.07% / 0.44% this way.
+keep the listing order, slice candidate last; the order matters only for ties.
 
 Vectorisation. A sequential sweep is the unique solution of ``X(p) = F(base(p),
 X(p - o1), X(p - o2), ...)`` over the slice, since every voxel depends only on voxels
