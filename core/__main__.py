@@ -37,6 +37,8 @@ def _parser():
     src = r.add_mutually_exclusive_group()
     src.add_argument("--mesh", help="mesh file (OBJ, OFF, STL; PLY needs trimesh)")
     src.add_argument("--volume", help="volume file (.nrrd/.nhdr), with --threshold")
+    r.add_argument("--up", choices=io.UP_AXES, help="the mesh file's up axis: OBJ files are Y-up and turned "
+                                                    "Z-up as Blender's importer does (default y); other formats z")
     r.add_argument("--threshold", type=float, help="object = voxels >= threshold (with --volume)")
     r.add_argument("--preset", help="texture preset: " + ", ".join(_preset_names()))
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
@@ -96,7 +98,7 @@ def _render(args):
         except json.JSONDecodeError as e:
             raise ValueError(f"{args.scene}: not valid JSON ({e})") from None
     if args.mesh:
-        scene["source"] = {"type": "mesh", "path": args.mesh}
+        scene["source"] = {"type": "mesh", "path": args.mesh, **({"up": args.up} if args.up else {})}
     if args.volume:
         if args.threshold is None:
             raise ValueError("--threshold is required with --volume")

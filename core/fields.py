@@ -38,6 +38,8 @@ def _check_shape(src):
 def _check_mesh(src):
     if not src.get("path") and src.get("vertices") is None:
         raise ValueError("a mesh source needs a 'path' or 'vertices' and 'faces'")
+    if src.get("up") is not None and src["up"] not in io.UP_AXES:
+        raise ValueError(f"source.up must be one of {io.UP_AXES} (the file's up axis), got {src['up']!r}")
 
 
 def _check_volume(src):
@@ -68,17 +70,60 @@ def check_source(src):
     SOURCES[src["type"]].check(src)
 
 
+def feature_size(volume, area):
+    """The object's own length for textures: U = 6 V / A, floored at 0.3 sqrt(A / pi).
+
+    6 V / A is the diameter of a ball with the object's volume-to-surface ratio: a ball's
+    diameter, a cube's side, 1.5 times a long rod's diameter, 3 times a plate's thickness.
+    It follows how thick the object is, not how long, so a tall thin chess king gets finer
+    texture than a ball of its height. Sheets and open meshes enclose little or no volume:
+    there the floor, 0.3 times the diameter of a sphere of the same area, takes over.
+    """
+    return max(6.0 * volume / area, 0.3 * np.sqrt(area / np.pi)) if area > 0 else 0.0
+
+
+def _mesh_feature_size(v, f):
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    volume = abs(float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum())) / 6.0  # divergence theorem
+    area = float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()) / 2.0
+    return feature_size(volume, area)
+
+
+def _volume_feature_size(mask, spacing):
+    """Object voxels' volume, and their boundary faces' area divided by 3/2 (the mean of
+    |nx| + |ny| + |nz| over directions: a staircase overstates a smooth surface by that)."""
+    h = [float(x) for x in spacing]
+    faces = [np.count_nonzero(np.diff(np.pad(mask, [(1, 1) if i == ax else (0, 0) for i in range(3)]).astype(np.int8),
+                                      axis=ax)) for ax in range(3)]
+    area = (faces[0] * h[1] * h[2] + faces[1] * h[0] * h[2] + faces[2] * h[0] * h[1]) / 1.5
+    return feature_size(np.count_nonzero(mask) * h[0] * h[1] * h[2], area)
+
+
 def load_source(src):
-    """(kind, payload, lo, hi): ('mesh', (V, F)) or ('volume', Grid), and the object's box."""
+    """(kind, payload, lo, hi, feature): ('mesh', (V, F)) or ('volume', Grid), the object's
+    box, and its ``feature_size``."""
     kind, data = SOURCES[src["type"]].load(src)
     if kind == "mesh":
-        v = check_mesh(*data)[0]
-        return kind, data, v.min(axis=0), v.max(axis=0)
-    idx = np.argwhere(segment(data.values, src["threshold"]))
+        v, f = check_mesh(*data)
+        return kind, data, v.min(axis=0), v.max(axis=0), _mesh_feature_size(v, f)
+    mask = segment(data.values, src["threshold"])
+    idx = np.argwhere(mask)
     if idx.size == 0:
         raise ValueError("source.threshold leaves no object voxels in the volume")
     lo, hi = data.index_to_world(idx.min(axis=0)), data.index_to_world(idx.max(axis=0))
-    return kind, data, np.minimum(lo, hi), np.maximum(lo, hi)
+    return kind, data, np.minimum(lo, hi), np.maximum(lo, hi), _volume_feature_size(mask, data.spacing)
+
+
+def texture_unit(s, loaded):
+    """The world length of one texture unit: the object's feature size (the default), its
+    largest side (``"unit": "size"``), or a length given in world units (``"unit": 0.5``)."""
+    _, _, lo, hi, feature = loaded
+    mode = s.get("unit", "feature")
+    if mode == "feature":
+        return feature if feature > 0 else float((hi - lo).max())
+    if mode == "size":
+        return float((hi - lo).max())
+    return float(mode)
 
 
 def cached_source(src, cache):
@@ -90,11 +135,11 @@ class Field:
     """A distance field built for a scene (``build_field``), reusable across renders.
 
     ``reach``: r_outer plus the largest displacement it was built for (the band is wider);
-    ``view``: the box the automatic camera frames; ``size``: the object's largest side (the
-    texture's object unit); ``box``: the object's own bounds.
+    ``view``: the box the automatic camera frames; ``unit``: the world length of one texture
+    unit (``texture_unit``); ``box``: the object's own bounds.
     """
     grid: Grid
-    size: float
+    unit: float
     reach: float
     view: tuple
     box: tuple
@@ -102,7 +147,8 @@ class Field:
 
 
 def radii(s, size):
-    """(r_inner, r_outer) in world units: the scene's, else the texture's r_outer times ``size``."""
+    """(r_inner, r_outer) in world units: the scene's, else the texture's r_outer times ``size``
+    (the texture unit)."""
     r_inner = float(s.get("r_inner", 0.0))
     r_outer = float(s.get("r_outer", r_inner + s["texture_resolved"]["r_outer"] * size))
     return check_radii(r_inner, r_outer)
@@ -130,9 +176,10 @@ def build_field(s, cache=None, needs=None):
     """
     cache = cache if cache is not None else FieldCache(capacity=2)
     skey = fingerprint(s["source"])
-    kind, data, lo, hi = cached_source(s["source"], cache)
-    size = float((hi - lo).max())
-    band_reach, frame_reach, r_exact = needs if needs is not None else reach(s, size)
+    loaded = cached_source(s["source"], cache)
+    kind, data, lo, hi, _ = loaded
+    size, unit = float((hi - lo).max()), texture_unit(s, loaded)
+    band_reach, frame_reach, r_exact = needs if needs is not None else reach(s, unit)
     f = s["field"]
     if kind == "volume":
         h = float(data.spacing.min())  # a volume brings its own voxels
@@ -151,7 +198,4 @@ def build_field(s, cache=None, needs=None):
     else:
         grid = cache.get(("field", skey, band),
                          lambda: distance_field(data, s["source"]["threshold"], band=band))
-    glo, ghi = grid.bounds()
-    c, half = (glo + ghi) / 2, (ghi - glo) / 2
-    pad = np.maximum(half - frame_reach, (ghi - glo) * 0.25)
-    return Field(grid, size, band_reach, (c - pad, c + pad), (lo, hi))
+    return Field(grid, unit, band_reach, (lo - frame_reach, hi + frame_reach), (lo, hi))

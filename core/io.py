@@ -273,12 +273,26 @@ def _read_stl(path):
     return v, np.arange(v.shape[0]).reshape(-1, 3)
 
 
-def read_mesh(path):
+UP_AXES = ("y", "z")
+
+
+def y_up_to_z_up(v):
+    """Blender's OBJ import (forward -Z, up Y): a file's (x, y, z) is Blender's (x, -z, y)."""
+    return np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+
+
+def read_mesh(path, up=None):
     """Read a triangle mesh: OBJ, OFF and STL natively, PLY (and others) through trimesh.
 
     Returns (vertices (n, 3) float64, faces (m, 3) int64); polygons are fan-triangulated.
+    ``up``: the file's up axis. OBJ files are Y-up (the default "y" turns them Z-up as
+    Blender's importer does, so a file renders the same way up here as in Blender); other
+    formats are read as they are, as Blender reads them ("z"). ``up="z"`` keeps an OBJ as it is.
     """
     low = str(path).lower()
+    up = (up or ("y" if low.endswith(".obj") else "z")).lower()
+    if up not in UP_AXES:
+        raise ValueError(f"up must be one of {UP_AXES} (the file's up axis), got {up!r}")
     if low.endswith(".obj"):
         v, f = _read_obj(path)
     elif low.endswith(".off"):
@@ -293,6 +307,8 @@ def read_mesh(path):
                              "(pip install trimesh); OBJ, OFF and STL need nothing") from None
         m = trimesh.load(path, force="mesh", process=False)
         v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    if up == "y" and len(v):
+        v = y_up_to_z_up(v)
     if len(v) == 0 or len(f) == 0:
         raise ValueError(f"{path}: the mesh has no vertices or no faces")
     return v, triangulate(f)
@@ -301,7 +317,7 @@ def read_mesh(path):
 def mesh_arrays(spec, what):
     """(vertices, faces) of a mesh given as ``{"path": FILE}`` or inline ``vertices``/``faces``."""
     if spec.get("path"):
-        return read_mesh(spec["path"])
+        return read_mesh(spec["path"], spec.get("up"))
     if spec.get("vertices") is None or spec.get("faces") is None:
         raise ValueError(f"{what}: a mesh needs a 'path' (OBJ, OFF, STL, PLY) or 'vertices' and 'faces'")
     return np.asarray(spec["vertices"], dtype=np.float64), np.asarray(spec["faces"])

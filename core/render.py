@@ -12,7 +12,7 @@ import numpy as np
 
 from . import animation, control
 from .cache import FieldCache, fingerprint
-from .fields import Field, build_field, cached_source, radii, reach, world_textures
+from .fields import Field, build_field, cached_source, radii, reach, texture_unit, world_textures
 from .grid import Grid, swept_minimum
 from .march import auto_camera, camera_rays, march, ray_box
 from .noise import pixel_jitter
@@ -87,15 +87,14 @@ def medium(scene, frame=None, field=None, cache=None, light=None):
     s = validate(scene, frame)
     t0 = time.perf_counter()
     if field is None:
-        _, _, lo, hi = cached_source(s["source"], cache)
-        size = float((hi - lo).max())
+        unit = texture_unit(s, cached_source(s["source"], cache))
         # Every frame of an animation needs the same reach (all frames'): find it once.
-        needs = cache.memo(("reach", fingerprint(scene), size), lambda: animation_reach(scene, s, size))
+        needs = cache.memo(("reach", fingerprint(scene), unit), lambda: animation_reach(scene, s, unit))
         field = build_field(s, cache, needs)
     t_field = time.perf_counter() - t0
     grid = field.grid
-    r_inner, r_outer = radii(s, field.size)
-    texs = world_textures(s, field.size)
+    r_inner, r_outer = radii(s, field.unit)
+    texs = world_textures(s, field.unit)
     amax = max(displacement_bound(t) for t in texs)
     if r_outer + amax > field.reach * (1 + 1e-9):
         raise ValueError(f"the field given was built for a reach of {field.reach:.4g} but this scene needs "

@@ -2,15 +2,19 @@
 
     {
       "source": {"type": "shape", "name": "dodecahedron"}          # or
-                {"type": "mesh", "path": "pawn.obj"}                # OBJ, OFF, STL (PLY via trimesh)
+                {"type": "mesh", "path": "pawn.obj", "up": "y"}     # OBJ, OFF, STL (PLY via trimesh);
+                                              # up: the file's up axis (OBJ: y, turned Z-up as in Blender)
                 {"type": "mesh", "vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}
                 {"type": "volume", "path": "head.nhdr", "threshold": 150.5, "isotropic": false},
                 {"type": "volume", "path": "head.raw", "threshold": 0.5,
                  "raw": {"shape": [z, y, x], "dtype": "uint8", "spacing": [dz, dy, dx]}},
       "field": {"resolution": 96} | {"voxel_size": 0.02},        # voxels along the longest side
-      "r_inner": 0.0, "r_outer": 0.15,                            # world units (default: from size)
+      "unit": "feature" | "size" | 0.5,   # the world length of one texture unit: the object's feature
+                 # size 6 V / A (default: thickness, not length; core.fields.feature_size), its
+                 # largest side, or a length (1.0: texture lengths are world units)
+      "r_inner": 0.0, "r_outer": 0.15,                            # world units (default: the texture's)
       "texture": {"preset": "fire", "frequency": 3.0, ...} | {"chain": [...], "colour": {...}},
-                 # texture lengths (amplitude, 1/frequency) are in object units: largest side = 1
+                 # texture lengths (amplitude, 1/frequency, r_outer, fur sizes) are in texture units
       "layers": [{"texture": {...}, "clip": {"type": "plane", "normal": [0, 0, 1], "offset": 0,
                   "invert": false}, "blend": 0.1}],            # over "texture", in order (core.control)
       "camera": {"type": "perspective", "position": [...], "target": [...], "up": [0, 0, 1], "fov": 40},

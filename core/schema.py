@@ -24,7 +24,7 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-KEYS = {"source", "field", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+KEYS = {"source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
         "march", "seed", "animation"}
 _WHOLE = ("source", "texture", "camera", "layers")  # replaced as a whole, never merged key by key
 
@@ -99,6 +99,18 @@ def _validate_light(light):
         raise ValueError(f"light: 'direction' must not be zero, got {light.get('direction')!r}")
 
 
+def _validate_unit(unit):
+    if unit in ("feature", "size"):
+        return
+    try:
+        ok = float(unit) > 0 and np.isfinite(float(unit)) and not isinstance(unit, bool)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"unit must be 'feature' (the object's thickness, the default), 'size' (its largest "
+                         f"side) or a length > 0 in world units, got {unit!r}")
+
+
 def _validate_output(s):
     img = s["image"]
     for key in ("width", "height"):
@@ -136,6 +148,7 @@ def validate(scene, frame=None):
         scene = animation.scene_at(merge(DEFAULT, scene), start if frame is None else frame)
     s = merge(DEFAULT, static(scene))
     check_source(s["source"])
+    _validate_unit(s.get("unit", "feature"))
     _validate_output(s)
     if s.get("camera") is not None:
         _validate_camera(s["camera"])

@@ -146,6 +146,8 @@ def scene_dict(context, ht=None):
          "image": {"width": int(ht.width), "height": int(ht.height),
                    "background": None if ht.transparent else DEFAULT["image"]["background"]},
          "march": {"skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+    if ht.texture_unit != "FEATURE":
+        s["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
     if ht.step > 0:  # 0: the texture's own step
         s["march"]["step_voxels"] = float(ht.step)
     if not ht.auto_radii:

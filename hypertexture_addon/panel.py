@@ -12,7 +12,7 @@ from ..core import presets as _presets
 PRESET_DIR = "hypertexture"
 # Saved with a user preset, in this order (the preset first: choosing it resets the rest).
 PRESET_VALUES = ["preset", "frequency", "amplitude", "octaves", "spacing", "length", "radius", "curl",
-                 "opacity", "seed", "auto_radii", "r_inner", "r_outer", "other_preset", "blend", "step"]
+                 "opacity", "seed", "texture_unit", "auto_radii", "r_inner", "r_outer", "other_preset", "blend", "step"]
 
 
 class HYPERTEXTURE_MT_presets(Menu):
@@ -46,6 +46,7 @@ def draw_settings(layout, ht):
             box.prop(ht, "raw_spacing")
     box.prop(ht, "use_voxel_size")
     box.prop(ht, "voxel_size" if ht.use_voxel_size else "resolution")
+    box.prop(ht, "texture_unit")
     box.prop(ht, "auto_radii")
     if not ht.auto_radii:
         row = box.row(align=True)

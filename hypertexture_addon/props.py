@@ -60,8 +60,13 @@ class HypertextureSettings(bpy.types.PropertyGroup):
                             description="Voxels along the longest side of the field (object and soft region)")
     use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
     voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
+    texture_unit: EnumProperty(name="Texture Units", default="FEATURE", items=[
+        ("FEATURE", "Object Thickness", "Texture lengths scale with the object's thickness (6 volume / area)"),
+        ("SIZE", "Object Size", "Texture lengths scale with the object's largest side"),
+        ("WORLD", "World Units", "Texture lengths are world units (metres in a metric scene)"),
+    ])
     auto_radii: BoolProperty(name="Radii from Preset", default=True,
-                             description="r_inner 0 and r_outer from the preset, relative to the object's size")
+                             description="r_inner 0 and r_outer from the preset, in texture units")
     r_inner: FloatProperty(name="r_inner", default=0.0, subtype="DISTANCE",
                            description="Distance inside which the density is 1 (may be negative: into the object)")
     r_outer: FloatProperty(name="r_outer", default=0.1, subtype="DISTANCE",

@@ -232,6 +232,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
     ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "SPHERE", True
     ht.other_preset, ht.blend = "melt", 0.25
+    ht.texture_unit = "WORLD"
     got = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     src = got.pop("source")
     assert src["type"] == "mesh" and len(src["faces"]) == 12
@@ -254,7 +255,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     assert got == {"texture": {"preset": "noise", "frequency": 6.0}, "seed": 3, "field": {"resolution": 40},
                    "image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
                    "march": {"skip": False, "jitter": False, "step_voxels": 0.5},
-                   "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2)}
+                   "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2), "unit": 1.0}
 
 
 @pytest.mark.parametrize("shape", ["PLANE", "SPHERE", "BOX", "MESH"])
@@ -433,7 +434,7 @@ def test_choosing_a_preset_loads_its_parameters_and_user_presets_round_trip(fres
     found = [p for d in bpy.utils.preset_paths("hypertexture") for p in Path(d).glob("*.py")]
     assert [p.name for p in found] == ["Loose_Curls.py"]
     ht.preset = "fire"
-    assert ht.frequency == 4.0
+    assert ht.frequency == fresh.core.presets.parameters("fire")["frequency"]
     bpy.ops.script.execute_preset(filepath=str(found[0]), menu_idname="HYPERTEXTURE_MT_presets")
     assert ht.preset == "fur" and ht.curl == pytest.approx(3.5)
 
