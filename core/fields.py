@@ -146,23 +146,22 @@ class Field:
     memo: dict = _dc_field(default_factory=dict, repr=False)
 
 
-def radii(s, size):
-    """(r_inner, r_outer) in world units: the scene's, else the texture's r_outer times ``size``
-    (the texture unit)."""
+def radii(s, unit):
+    """(r_inner, r_outer) in world units: the scene's, else the texture's r_outer times ``unit``."""
     r_inner = float(s.get("r_inner", 0.0))
-    r_outer = float(s.get("r_outer", r_inner + s["texture_resolved"]["r_outer"] * size))
+    r_outer = float(s.get("r_outer", r_inner + s["texture_resolved"]["r_outer"] * unit))
     return check_radii(r_inner, r_outer)
 
 
-def world_textures(s, size):
+def world_textures(s, unit):
     """World-scaled textures: the base, then each layer's."""
-    return [to_world(t, size) for t in [s["texture_resolved"]] + s["layers_resolved"]]
+    return [to_world(t, unit) for t in [s["texture_resolved"]] + s["layers_resolved"]]
 
 
-def reach(s, size):
+def reach(s, unit):
     """(reach of the texture, reach the camera frames, distance up to which it reads d exactly)."""
-    r_inner, r_outer = radii(s, size)
-    texs = world_textures(s, size)
+    r_inner, r_outer = radii(s, unit)
+    texs = world_textures(s, unit)
     amax = max(displacement_bound(t) for t in texs)
     return r_outer + amax, r_outer + 0.5 * amax, max([r_outer] + [exact_reach(t) for t in texs])
 

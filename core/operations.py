@@ -99,8 +99,8 @@ def _warp(st, p, ctx):
 
 register(Op("warp", {
     "kind": Param("noise", kind="choice", choices=WARP_KINDS),
-    "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, object units"),
-    "frequency": Param(1.0, 0, 1e6, world="inverse", doc="noise cycles per object unit"),
+    "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, texture units"),
+    "frequency": Param(1.0, 0, 1e6, world="inverse", doc="noise cycles per texture unit"),
     "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in"),
     "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
     "sign": Param(1.0, -1, 1),

@@ -18,7 +18,7 @@ REQUIRED = object()
 class Param:
     """One parameter. ``kind``: "number", "vec3" (three finite numbers), "choice" (one of
     ``choices``) or "data" (a list or dict passed through). ``world``: "length" scales with
-    the object's size (amplitudes, radii), "inverse" against it (frequencies), None not at all.
+    the texture unit (amplitudes, radii), "inverse" against it (frequencies), None not at all.
     """
     default: object = REQUIRED
     lo: float = -np.inf
@@ -70,12 +70,12 @@ def check(params, given, where):
     return out
 
 
-def to_world(params, values, size):
-    """``values`` (checked) with lengths times ``size`` and frequencies divided by it."""
+def to_world(params, values, unit):
+    """``values`` (checked) with lengths times ``unit`` and frequencies divided by it."""
     out = dict(values)
     for key, p in params.items():
         if p.world == "length":
-            out[key] = float(values[key]) * size
+            out[key] = float(values[key]) * unit
         elif p.world == "inverse":
-            out[key] = float(values[key]) / size
+            out[key] = float(values[key]) / unit
     return out

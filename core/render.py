@@ -39,11 +39,11 @@ class Medium:
     t_field: float
 
 
-def animation_reach(scene, s, size):
+def animation_reach(scene, s, unit):
     """(band, framing, exact) reach of a scene: over all its frames when it is animated."""
     if not scene.get("animation"):
-        return reach(s, size)
-    out = [reach(validate(scene, fr), size) for fr in animation.frames(scene)]
+        return reach(s, unit)
+    out = [reach(validate(scene, fr), unit) for fr in animation.frames(scene)]
     return tuple(max(r[i] for r in out) for i in range(3))
 
 

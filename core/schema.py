@@ -111,7 +111,7 @@ def _validate_unit(unit):
                          f"side) or a length > 0 in world units, got {unit!r}")
 
 
-def _validate_output(s):
+def _validate_settings(s):
     img = s["image"]
     for key in ("width", "height"):
         v = img.get(key)
@@ -149,7 +149,7 @@ def validate(scene, frame=None):
     s = merge(DEFAULT, static(scene))
     check_source(s["source"])
     _validate_unit(s.get("unit", "feature"))
-    _validate_output(s)
+    _validate_settings(s)
     if s.get("camera") is not None:
         _validate_camera(s["camera"])
     if s.get("light") is not None:

@@ -7,9 +7,9 @@ A texture is a plain dict::
 
 The operations and their parameters are declared in ``core.operations.OPS``; the colour
 models in ``COLOURS`` here; the texture's own keys in ``TEXTURE_PARAMS``. Lengths are in
-object units (the object's largest side is 1) until ``to_world`` scales them.
-``opacity`` is the optical depth across the soft region at D = 1, so the look does not
-change with the object's size.
+texture units (``core.fields.texture_unit``: by default the object's thickness) until
+``to_world`` scales them. ``opacity`` is the optical depth across the soft region at D = 1,
+so the look does not change with the object's size.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from .soft import soft_object
 
 TEXTURE_PARAMS = {
     "opacity": Param(8.0, 0, 1e9, doc="optical depth across the soft region at D = 1"),
-    "r_outer": Param(0.12, 1e-6, 10, doc="the soft region's outer radius, object units"),
+    "r_outer": Param(0.12, 1e-6, 10, doc="the soft region's outer radius, texture units"),
     "step": Param(1.0, 1e-3, 100, doc="the march step it asks for, in voxels"),
 }
 TEXTURE_KEYS = set(TEXTURE_PARAMS) | {"chain", "colour", "description"}
@@ -101,11 +101,11 @@ def validate_texture(tex):
     return out
 
 
-def to_world(tex, size):
-    """A checked texture with its lengths in world units (object units times ``size``)."""
+def to_world(tex, unit):
+    """A checked texture with its lengths in world units (texture units times ``unit``)."""
     out = dict(tex)
-    out["chain"] = [_params_to_world(OPS[st["op"]].params, st, size) for st in tex["chain"]]
-    out["colour"] = _params_to_world(COLOURS[tex["colour"]["model"]].params, tex["colour"], size)
+    out["chain"] = [_params_to_world(OPS[st["op"]].params, st, unit) for st in tex["chain"]]
+    out["colour"] = _params_to_world(COLOURS[tex["colour"]["model"]].params, tex["colour"], unit)
     return out
 
 
