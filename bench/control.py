@@ -32,6 +32,7 @@ from core.scene import FieldCache, render, render_frames  # noqa: E402
 TEAPOT = ROOT.parent / "shared" / "datasets" / "meshes" / "utah_teapot.obj"
 SPHERE = {"type": "shape", "name": "icosphere"}
 SIDE = {"position": [0.0, -4.6, 0.9], "target": [0.0, 0.0, 0.15], "up": [0, 0, 1], "fov": 38}
+TALL = {"position": [0.0, -7.0, 1.6], "target": [0.0, 0.0, 1.0], "up": [0, 0, 1], "fov": 38}  # room for flames
 EQUATOR = {"type": "plane", "normal": [0, 0, 1], "offset": 0.0}
 
 
@@ -56,10 +57,10 @@ def figures(size):
     else:
         print(f"(skipping Fig. 10a: {TEAPOT} not found)")
     out.append(("Fig. 11a: fire fading down a sphere", {
-        "source": SPHERE, "texture": {"preset": "fire"}, "camera": SIDE, "image": img,
+        "source": SPHERE, "texture": {"preset": "fire"}, "camera": TALL, "image": img,
         "layers": [{"texture": {"chain": []}, "blend": 0.9, "clip": {**EQUATOR, "invert": True}}]}))
     out.append(("Fig. 11b: fire blended into melting", {
-        "source": SPHERE, "texture": {"preset": "fire"}, "camera": SIDE, "image": img,
+        "source": SPHERE, "texture": {"preset": "fire"}, "camera": TALL, "image": img,
         "layers": [{"texture": {"preset": "melt"}, "blend": 0.5, "clip": {**EQUATOR, "invert": True}}]}))
     return out
 

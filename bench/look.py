@@ -11,7 +11,7 @@ region) for reference. Silhouettes are alpha > 0.5. Measures (``core.look``):
 - rise: how far flames reach above the object's top, over its height;
 - light up/down: light above the object's top / below its bottom, over its area;
 - width ratio: the flames' width at mid-height over the object's widest part at or below it;
-- outline: outline length against the bare object's.
+- outline: outer outline length (holes filled) against the bare object's.
 """
 from __future__ import annotations
 
@@ -38,7 +38,8 @@ OBJECTS = {
     "spot": {"type": "mesh", "path": str(DATA / "meshes" / "spot.obj")},
     "teapot": {"type": "mesh", "path": str(DATA / "meshes" / "utah_teapot.obj")},
     "dodecahedron": {"type": "mesh", "path": str(DATA / "meshes" / "dodecahedron.off")},
-    "cthead": {"type": "volume", "path": str(DATA / "volumes" / "unc_cthead_8bit.nhdr"), "threshold": 150.5},
+    "cthead": {"type": "volume", "path": str(DATA / "volumes" / "unc_cthead_8bit.nhdr"), "threshold": 150.5,
+               "up": "-z"},  # its slices run from the crown down
 }
 
 
@@ -49,9 +50,11 @@ def run(size, quick=False):
     presets = names()
     for obj, src in objects.items():
         base = {"source": src, "image": {"width": size, "height": size, "background": None}}
-        _, _, lo, hi, _ = load_source(src)
+        kind, data, lo, hi, _ = load_source(src)
         cam = object_camera(lo, hi)
-        thin = 1e-3 * float((hi - lo).max())  # the bare soft object: a thin soft region
+        # The bare soft object: a thin soft region (half a voxel for a scan, whose field is
+        # exact only at voxel centres: thinner aliases into holes and a ragged outline).
+        thin = 1e-3 * float((hi - lo).max()) if kind == "mesh" else 0.5 * float(data.spacing.min())
         bare, _ = render({**base, "camera": cam, "texture": {"chain": []}, "r_inner": -thin, "r_outer": thin},
                          cache=cache)
         for p in presets:

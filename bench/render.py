@@ -8,7 +8,7 @@ skipping, time (march only; the distance field is built once per scene and timed
 samples evaluated, samples skipped, RMSE and max error of RGBA against the reference, and
 the images' max difference between skip and no-skip at the same step (should be ~0).
 Noise throughput (points per second per octave) is measured first. ``--picture`` also
-renders the README's CThead picture (noise, fire, fractal on the bone surface).
+renders the README's CThead picture (noise, fire, fractal on the bone surface, default settings).
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core import presets  # noqa: E402
 from core.image import write_png  # noqa: E402
 from core.noise import noise  # noqa: E402
 from core.scene import FieldCache, build_field, render, validate  # noqa: E402
@@ -67,16 +66,12 @@ def run(name, scene, steps):
 
 def cthead_picture(path, size):
     cache = FieldCache()
-    base = {"source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
+    # The scan runs from the crown down ("up": "-z" stands it upright); the face looks to +y.
+    base = {"source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5, "up": "-z"},
             "image": {"width": size, "height": size},
-            "camera": {"position": [128, -330, 99], "target": [128, 128, 99], "up": [0, 0, -1], "fov": 40},
-            "light": {"direction": [-0.3, -1.0, -0.4]}}
-    fire = presets.load("fire", amplitude=0.12)
-    fire["chain"][0]["sign"] = 1.0  # the head's top is at -z in this volume: flames rise that way
-    imgs = []
-    for tex, r_outer in (({"preset": "noise", "amplitude": 0.012}, 3.0), (fire, 14.0),
-                         ({"preset": "fractal", "amplitude": 0.015}, 3.0)):
-        imgs.append(render({**base, "texture": tex, "r_outer": r_outer}, cache=cache)[0])
+            "camera": {"position": [128, 600, 100], "target": [128, 128, 100], "up": [0, 0, 1], "fov": 34},
+            "light": {"direction": [-0.3, 1.0, 0.4]}}
+    imgs = [render({**base, "texture": {"preset": p}}, cache=cache)[0] for p in ("noise", "fire", "fractal")]
     write_png(path, np.concatenate(imgs, axis=1))
     print(f"\nwrote {path}")
 

@@ -15,6 +15,7 @@ from . import io, shapes
 from .animation import frame_path, frames
 from .control import CLIP_SHAPES, parse_clip, two_sided
 from .distance import distance_field, segment, surface_voxels
+from .fields import VOLUME_UP
 from .grid import Grid
 from .image import write_png
 from .presets import names as _preset_names
@@ -37,8 +38,10 @@ def _parser():
     src = r.add_mutually_exclusive_group()
     src.add_argument("--mesh", help="mesh file (OBJ, OFF, STL; PLY needs trimesh)")
     src.add_argument("--volume", help="volume file (.nrrd/.nhdr), with --threshold")
-    r.add_argument("--up", choices=io.UP_AXES, help="the mesh file's up axis: OBJ files are Y-up and turned "
-                                                    "Z-up as Blender's importer does (default y); other formats z")
+    r.add_argument("--up", choices=sorted(set(io.UP_AXES) | set(VOLUME_UP)),
+                   help="the file's up axis. Meshes: y or z (OBJ files are Y-up and turned Z-up as Blender's "
+                        "importer does: default y; other formats z). Volumes: z, or -z for a scan whose head "
+                        "lies at -z (turned 180 degrees about x)")
     r.add_argument("--threshold", type=float, help="object = voxels >= threshold (with --volume)")
     r.add_argument("--preset", help="texture preset: " + ", ".join(_preset_names()))
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
@@ -102,7 +105,8 @@ def _render(args):
     if args.volume:
         if args.threshold is None:
             raise ValueError("--threshold is required with --volume")
-        scene["source"] = {"type": "volume", "path": args.volume, "threshold": args.threshold}
+        scene["source"] = {"type": "volume", "path": args.volume, "threshold": args.threshold,
+                           **({"up": args.up} if args.up else {})}
     if args.preset:
         scene["texture"] = {"preset": args.preset}
     if args.size:

@@ -17,7 +17,7 @@ from .distance import distance_field, segment
 from .grid import Grid
 from .mesh import mesh_distance_field
 from .soft import check_radii
-from .texture import displacement_bound, exact_reach, to_world
+from .texture import displacement_bound, displacement_box, exact_reach, to_world
 from .triangles import check_mesh
 
 SHAPES = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3), "box": shapes.box_mesh}
@@ -42,18 +42,24 @@ def _check_mesh(src):
         raise ValueError(f"source.up must be one of {io.UP_AXES} (the file's up axis), got {src['up']!r}")
 
 
+VOLUME_UP = ("z", "-z")
+
+
 def _check_volume(src):
     if not src.get("path"):
         raise ValueError("source.path is required for a volume source")
     if src.get("threshold") is None:
         raise ValueError("source.threshold is required for a volume source")
+    if src.get("up", "z") not in VOLUME_UP:
+        raise ValueError(f"source.up must be one of {VOLUME_UP} for a volume (the scan's up axis), got {src['up']!r}")
 
 
 def _load_volume(src):
     g = io.read_volume(src["path"], **(src.get("raw") or {}))
-    if src.get("isotropic"):
-        g = Grid(g.values, (1.0, 1.0, 1.0), g.origin)
-    return "volume", g
+    values, spacing = g.values, (1.0, 1.0, 1.0) if src.get("isotropic") else g.spacing
+    if src.get("up", "z") == "-z":  # a scan whose head is at -z: turned 180 degrees about x (no mirror)
+        values = values[::-1, ::-1]
+    return "volume", Grid(values, spacing, g.origin)
 
 
 SOURCES = {
@@ -71,15 +77,20 @@ def check_source(src):
 
 
 def feature_size(volume, area):
-    """The object's own length for textures: U = 6 V / A, floored at 0.3 sqrt(A / pi).
+    """The object's own length for textures: U = sqrt(t e), at least e / 5.
 
-    6 V / A is the diameter of a ball with the object's volume-to-surface ratio: a ball's
-    diameter, a cube's side, 1.5 times a long rod's diameter, 3 times a plate's thickness.
-    It follows how thick the object is, not how long, so a tall thin chess king gets finer
-    texture than a ball of its height. Sheets and open meshes enclose little or no volume:
-    there the floor, 0.3 times the diameter of a sphere of the same area, takes over.
+    t = 6 V / A is its thickness: the diameter of a ball with the object's volume-to-surface
+    ratio (a ball's diameter, a cube's side, 1.5 times a long rod's diameter, 3 times a
+    plate's thickness). e = sqrt(A / pi) is its extent: the diameter of a sphere of the same
+    area. For a ball both are the diameter. Thin objects (a chess king, a skull's bone) get
+    texture finer than a ball of their size, but not as fine as their wall thickness alone,
+    which on a CT shell would fall below the scan's voxels. Sheets and open meshes enclose
+    little or no volume: there the floor e / 5 takes over.
     """
-    return max(6.0 * volume / area, 0.3 * np.sqrt(area / np.pi)) if area > 0 else 0.0
+    if not area > 0:
+        return 0.0
+    extent = float(np.sqrt(area / np.pi))
+    return max(float(np.sqrt(6.0 * volume / area * extent)), 0.2 * extent)
 
 
 def _mesh_feature_size(v, f):
@@ -135,12 +146,14 @@ class Field:
     """A distance field built for a scene (``build_field``), reusable across renders.
 
     ``reach``: r_outer plus the largest displacement it was built for (the band is wider);
+    ``room``: the box (lo, hi) where the textures can make D non-zero (``reach``);
     ``view``: the box the automatic camera frames; ``unit``: the world length of one texture
     unit (``texture_unit``); ``box``: the object's own bounds.
     """
     grid: Grid
     unit: float
     reach: float
+    room: tuple
     view: tuple
     box: tuple
     memo: dict = _dc_field(default_factory=dict, repr=False)
@@ -159,18 +172,50 @@ def world_textures(s, unit):
 
 
 def reach(s, unit):
-    """(reach of the texture, reach the camera frames, distance up to which it reads d exactly)."""
+    """What the textures need of the field: (reach of the texture, reach the camera frames,
+    distance up to which it reads d exactly, and per axis how far beyond the object's box
+    (below, above; x, y, z) D can be non-zero).
+
+    D(p) > 0 needs d(p + b) < r_outer for an offset b in the displacement box [b_lo, b_hi],
+    so p lies within [lo - r_outer - b_hi, hi + r_outer - b_lo]: fire, whose lookups move
+    down, reaches far above the object and only r_outer below it.
+    """
     r_inner, r_outer = radii(s, unit)
     texs = world_textures(s, unit)
     amax = max(displacement_bound(t) for t in texs)
-    return r_outer + amax, r_outer + 0.5 * amax, max([r_outer] + [exact_reach(t) for t in texs])
+    boxes = [displacement_box(t) for t in texs]
+    below = r_outer + np.max([b[1] for b in boxes], axis=0)
+    above = r_outer - np.min([b[0] for b in boxes], axis=0)
+    return (r_outer + amax, r_outer + 0.5 * amax, max([r_outer] + [exact_reach(t) for t in texs]),
+            tuple(below.tolist()), tuple(above.tolist()))
+
+
+def combine_needs(needs):
+    """The needs of several frames together: the largest of each."""
+    return (max(n[0] for n in needs), max(n[1] for n in needs), max(n[2] for n in needs),
+            tuple(np.max([n[3] for n in needs], axis=0).tolist()), tuple(np.max([n[4] for n in needs], axis=0).tolist()))
+
+
+def room_for(volume, lo, hi):
+    """``volume`` grown with background (its smallest value) to cover the world box [lo, hi],
+    so textures reaching past the scan's edge (flames above a skull, drips below a jaw) have
+    room. Only the sides that need it grow; an object cut by a grown side is closed there
+    (repeating the edge values instead would extend a cut neck into a column)."""
+    glo, ghi = volume.bounds()
+    h = volume.spacing[::-1]  # x, y, z
+    before = np.ceil(np.maximum(glo - lo, 0) / h - 1e-9).astype(int)[::-1]  # z, y, x
+    after = np.ceil(np.maximum(hi - ghi, 0) / h - 1e-9).astype(int)[::-1]
+    if not (before.any() or after.any()):
+        return volume
+    values = np.pad(volume.values, list(zip(before.tolist(), after.tolist())), constant_values=volume.values.min())
+    return Grid(values, volume.spacing, volume.origin - before * volume.spacing)
 
 
 def build_field(s, cache=None, needs=None):
     """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
 
-    ``needs``: (band reach, framing reach, exact reach) to build for instead of the scene's
-    own (``reach``), e.g. the largest over an animation. Reuse the result as
+    ``needs``: what to build for (``reach``) instead of the scene's own, e.g. the largest
+    over an animation (``combine_needs``). Reuse the result as
     ``render(scene, field=...)``.
     """
     cache = cache if cache is not None else FieldCache(capacity=2)
@@ -178,7 +223,7 @@ def build_field(s, cache=None, needs=None):
     loaded = cached_source(s["source"], cache)
     kind, data, lo, hi, _ = loaded
     size, unit = float((hi - lo).max()), texture_unit(s, loaded)
-    band_reach, frame_reach, r_exact = needs if needs is not None else reach(s, unit)
+    band_reach, frame_reach, r_exact, below, above = needs if needs is not None else reach(s, unit)
     f = s["field"]
     if kind == "volume":
         h = float(data.spacing.min())  # a volume brings its own voxels
@@ -195,6 +240,12 @@ def build_field(s, cache=None, needs=None):
         grid = cache.get(("field", skey, h, band, exact), lambda: mesh_distance_field(
             data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt"))
     else:
-        grid = cache.get(("field", skey, band),
-                         lambda: distance_field(data, s["source"]["threshold"], band=band))
-    return Field(grid, unit, band_reach, (lo - frame_reach, hi + frame_reach), (lo, hi))
+        # The scan's own voxels, grown where the texture reaches past its edge (plus the
+        # cells skipping looks through).
+        vol = room_for(data, lo - np.asarray(below) - 8 * h, hi + np.asarray(above) + 8 * h)
+        grid = cache.get(("field", skey, band, vol.shape, tuple(vol.origin)),
+                         lambda: distance_field(vol, s["source"]["threshold"], band=band))
+    # The camera frames the object and about half of what the texture can reach, on the
+    # sides where it reaches (fire's flames above, not below).
+    view = (lo - np.minimum(below, frame_reach), hi + np.minimum(above, frame_reach))
+    return Field(grid, unit, band_reach, (lo - np.asarray(below), hi + np.asarray(above)), view, (lo, hi))

@@ -22,8 +22,27 @@ def object_camera(lo, hi, room=1.8):
             "up": [0.0, 0.0, 1.0], "size": float(room * extent)}
 
 
+def _filled(mask):
+    """The mask with its holes filled: all but the background reachable from the border."""
+    outside = np.zeros(np.add(mask.shape, 2), dtype=bool)
+    free = ~np.pad(mask, 1)
+    outside[0], outside[-1], outside[:, 0], outside[:, -1] = free[0], free[-1], free[:, 0], free[:, -1]
+    while True:  # grow through free pixels, a whole wavefront per pass
+        grown = outside.copy()
+        grown[1:] |= outside[:-1]
+        grown[:-1] |= outside[1:]
+        grown[:, 1:] |= outside[:, :-1]
+        grown[:, :-1] |= outside[:, 1:]
+        grown &= free
+        if np.array_equal(grown, outside):
+            return ~outside[1:-1, 1:-1]
+        outside = grown
+
+
 def _outline(mask):
-    """Pixels of the mask with a 4-neighbour outside it: the outline's length in pixels."""
+    """The silhouette's outer outline in pixels: pixels of the hole-filled mask with a
+    4-neighbour outside it (holes, such as a skull's eye sockets, are not outline)."""
+    mask = _filled(mask)
     m = np.pad(mask, 1)
     inner = m[1:-1, 1:-1] & m[:-2, 1:-1] & m[2:, 1:-1] & m[1:-1, :-2] & m[1:-1, 2:]
     return int(np.count_nonzero(mask & ~inner))

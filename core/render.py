@@ -12,7 +12,7 @@ import numpy as np
 
 from . import animation, control
 from .cache import FieldCache, fingerprint
-from .fields import Field, build_field, cached_source, radii, reach, texture_unit, world_textures
+from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
 from .grid import Grid, swept_minimum
 from .march import auto_camera, camera_rays, march, ray_box
 from .noise import pixel_jitter
@@ -40,11 +40,10 @@ class Medium:
 
 
 def animation_reach(scene, s, unit):
-    """(band, framing, exact) reach of a scene: over all its frames when it is animated."""
+    """What a scene needs of its field (``core.fields.reach``), over all its frames when animated."""
     if not scene.get("animation"):
         return reach(s, unit)
-    out = [reach(validate(scene, fr), unit) for fr in animation.frames(scene)]
-    return tuple(max(r[i] for r in out) for i in range(3))
+    return combine_needs([reach(validate(scene, fr), unit) for fr in animation.frames(scene)])
 
 
 def _step(s, texs, h):
@@ -123,9 +122,7 @@ def medium(scene, frame=None, field=None, cache=None, light=None):
 
     sample = sampler(texs[0])
     if s.get("layers"):
-        lo, hi = field.box
-        need = (lo - field.reach, hi + field.reach)
-        layers = [(control.clip_weight(layer, grid, need, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
+        layers = [(control.clip_weight(layer, grid, field.room, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
         sample = control.layered_sampler(sample, sigma(texs[0]), layers)
     skip = _skip(field, [displacement_box(t) for t in texs], r_outer)

@@ -5,12 +5,13 @@
                 {"type": "mesh", "path": "pawn.obj", "up": "y"}     # OBJ, OFF, STL (PLY via trimesh);
                                               # up: the file's up axis (OBJ: y, turned Z-up as in Blender)
                 {"type": "mesh", "vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}
-                {"type": "volume", "path": "head.nhdr", "threshold": 150.5, "isotropic": false},
+                {"type": "volume", "path": "head.nhdr", "threshold": 150.5, "isotropic": false,
+                 "up": "z"},                  # up "-z": the scan's head lies at -z (turned about x)
                 {"type": "volume", "path": "head.raw", "threshold": 0.5,
                  "raw": {"shape": [z, y, x], "dtype": "uint8", "spacing": [dz, dy, dx]}},
       "field": {"resolution": 96} | {"voxel_size": 0.02},        # voxels along the longest side
       "unit": "feature" | "size" | 0.5,   # the world length of one texture unit: the object's feature
-                 # size 6 V / A (default: thickness, not length; core.fields.feature_size), its
+                 # size (default: between its thickness and extent, core.fields.feature_size), its
                  # largest side, or a length (1.0: texture lengths are world units)
       "r_inner": 0.0, "r_outer": 0.15,                            # world units (default: the texture's)
       "texture": {"preset": "fire", "frequency": 3.0, ...} | {"chain": [...], "colour": {...}},

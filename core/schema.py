@@ -107,7 +107,7 @@ def _validate_unit(unit):
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ValueError(f"unit must be 'feature' (the object's thickness, the default), 'size' (its largest "
+        raise ValueError(f"unit must be 'feature' (the object's feature size, the default), 'size' (its largest "
                          f"side) or a length > 0 in world units, got {unit!r}")
 
 

@@ -190,7 +190,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         lam = np.clip(normals(p, q, D) @ ldir, 0.0, 1.0)
         rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
         if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
-            rgb = rgb * (0.25 + 0.75 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
+            rgb = rgb * (0.45 + 0.55 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
         return rgb
 
     def sample(p):

@@ -59,7 +59,7 @@ def _source(context, ht):
         path = bpy.path.abspath(ht.volume_path)
         if not ht.volume_path:
             raise ValueError("Volume source: set the volume file (NRRD, or raw with its shape)")
-        src = {"type": "volume", "path": path, "threshold": float(ht.threshold)}
+        src = {"type": "volume", "path": path, "threshold": float(ht.threshold), "up": ht.volume_up}
         if not path.lower().endswith((".nrrd", ".nhdr")):
             if min(ht.raw_shape) < 1:
                 raise ValueError("A raw volume needs its shape (z, y, x): set Raw Shape, or use an NRRD file")

@@ -40,6 +40,7 @@ def draw_settings(layout, ht):
     if ht.source == "VOLUME":
         box.prop(ht, "volume_path")
         box.prop(ht, "threshold")
+        box.prop(ht, "volume_up")
         if ht.volume_path and not ht.volume_path.lower().endswith((".nrrd", ".nhdr")):
             box.prop(ht, "raw_shape")
             box.prop(ht, "raw_dtype")

@@ -51,6 +51,10 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     ])
     volume_path: StringProperty(name="Volume", subtype="FILE_PATH", description="NRRD or raw volume file")
     threshold: FloatProperty(name="Threshold", default=0.5, description="Object = voxels at or above this value")
+    volume_up: EnumProperty(name="Up", default="z", items=[
+        ("z", "+Z", "The scan's head (or top) lies at +z"),
+        ("-z", "-Z", "The scan's head lies at -z (slices from the crown down): turned 180 degrees about X"),
+    ])
     raw_shape: IntVectorProperty(name="Raw Shape (z, y, x)", size=3, min=0, default=(0, 0, 0),
                                  description="Voxels per axis of a raw file, slowest first")
     raw_dtype: EnumProperty(name="Raw Type", default="uint8", items=[
@@ -61,7 +65,8 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
     voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
     texture_unit: EnumProperty(name="Texture Units", default="FEATURE", items=[
-        ("FEATURE", "Object Thickness", "Texture lengths scale with the object's thickness (6 volume / area)"),
+        ("FEATURE", "Object Feature Size", "Texture lengths scale with the object's feature size: between its "
+                                           "thickness (6 volume / area) and its extent, so thin objects get finer texture"),
         ("SIZE", "Object Size", "Texture lengths scale with the object's largest side"),
         ("WORLD", "World Units", "Texture lengths are world units (metres in a metric scene)"),
     ])

@@ -126,17 +126,17 @@ def test_clip_field_on_another_grid_is_resampled_or_refused(tmp_path):
     s = validate(TINY)
     assert s["layers_resolved"] == []
     # A plane's signed distance on a coarse grid of its own, covering the scene: resampled.
-    xs = np.linspace(-3, 3, 13)
+    xs = np.linspace(-5, 5, 21)
     zz = np.meshgrid(xs, xs, xs, indexing="ij")[0]
     big = tmp_path / "big.nrrd"
-    write_nrrd(big, Grid(zz.astype(np.float32), (0.5, 0.5, 0.5), (-3, -3, -3)))  # d = z: inside below
+    write_nrrd(big, Grid(zz.astype(np.float32), (0.5, 0.5, 0.5), (-5, -5, -5)))  # d = z: inside below
     field_clip = {"type": "field", "path": str(big)}
     plane_clip = {"type": "plane", "normal": [0, 0, -1], "offset": 0.0}  # texture where z <= 0
     a, _ = render({**TINY, "layers": [{"texture": {"preset": "melt"}, "clip": field_clip, "blend": 0.2}]})
     b, _ = render({**TINY, "layers": [{"texture": {"preset": "melt"}, "clip": plane_clip, "blend": 0.2}]})
     assert np.abs(a - b).max() < 1e-4
     small = tmp_path / "small.nrrd"
-    write_nrrd(small, Grid(zz[:4, :4, :4].astype(np.float32), (0.5, 0.5, 0.5), (-3, -3, -3)))
+    write_nrrd(small, Grid(zz[:4, :4, :4].astype(np.float32), (0.5, 0.5, 0.5), (-5, -5, -5)))
     with pytest.raises(ValueError, match="covers .* but the object's soft region spans"):
         render({**TINY, "layers": [{"clip": {"type": "field", "path": str(small)}}]})
 

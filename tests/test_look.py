@@ -36,6 +36,9 @@ def test_the_measures_on_known_silhouettes():
     assert m["rise"] == pytest.approx(0.3) and m["above"] == pytest.approx(6 / 40) and m["below"] == 0
     assert m["iou"] == pytest.approx(40 / 46) and m["light_up"] > m["light_down"] == 0
     assert m["width_ratio"] == pytest.approx(1.0) and m["met"]
+    holed = bare.copy()
+    holed[8:10, 9:11] = 0  # a hole inside is not outline
+    assert measure(holed, bare)["outline"] == 1.0
     drip = bare.copy()
     drip[15:18, 8:10] = 1
     assert measure(drip, bare, "melt")["below"] > measure(drip, bare, "melt")["above"]
@@ -47,7 +50,55 @@ def test_feature_size_follows_thickness_not_length():
     area = np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() / 2
     vol = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6
     assert feature_size(vol, area) == pytest.approx(2.0, rel=0.02)  # a ball: its diameter
-    long = {"type": "mesh", "vertices": box_mesh((0.2, 0.2, 4.0))[0], "faces": box_mesh()[1]}
-    cube = {"type": "mesh", "vertices": box_mesh((0.2, 0.2, 0.2))[0], "faces": box_mesh()[1]}
-    u_long, u_cube = load_source(long)[4], load_source(cube)[4]
-    assert u_cube == pytest.approx(0.2) and u_long < 1.6 * u_cube  # a rod 20 times longer: barely more
+    rod = {"type": "mesh", "vertices": box_mesh((0.2, 0.2, 4.0))[0], "faces": box_mesh()[1]}
+    ball = {"type": "mesh", "vertices": icosphere(3, 2.0)[0], "faces": icosphere(3, 2.0)[1]}
+    u_rod, u_ball = load_source(rod)[4], load_source(ball)[4]
+    # A rod as long as the ball is wide, but 20 times thinner: much finer texture.
+    assert u_ball == pytest.approx(4.0, rel=0.02) and u_rod < 0.25 * u_ball
+    # t = 6V/A = 0.293 and e = sqrt(A/pi) = 1.022 for the rod, written out.
+    assert u_rod == pytest.approx(np.sqrt(6 * 0.16 / 3.28 * np.sqrt(3.28 / np.pi)), rel=1e-9)
+    assert feature_size(0.0, np.pi) == pytest.approx(0.2)  # a sheet of area pi: the floor
+
+
+def test_obj_files_turn_z_up_as_blender_reads_them(tmp_path):
+    from core.io import read_mesh
+    obj = tmp_path / "t.obj"
+    obj.write_text("v 1 2 3\nv 4 5 6\nv 7 8 10\nf 1 2 3\n")
+    v, f = read_mesh(obj)  # Blender's importer: forward -Z, up Y, so (x, y, z) -> (x, -z, y)
+    np.testing.assert_array_equal(v, [[1, -3, 2], [4, -6, 5], [7, -10, 8]])
+    np.testing.assert_array_equal(read_mesh(obj, up="z")[0], [[1, 2, 3], [4, 5, 6], [7, 8, 10]])
+    with pytest.raises(ValueError, match="up must be one of"):
+        read_mesh(obj, up="x")
+    # A right-handed turn, not a mirror: the face's normal turns with it.
+    n = np.cross(v[1] - v[0], v[2] - v[0])
+    raw = read_mesh(obj, up="z")[0]
+    n0 = np.cross(raw[1] - raw[0], raw[2] - raw[0])
+    np.testing.assert_allclose(n, [n0[0], -n0[2], n0[1]])
+
+
+def test_a_scan_with_its_head_at_minus_z_is_turned_not_mirrored(tmp_path):
+    from core.grid import Grid
+    from core.io import write_nrrd
+    vals = np.zeros((6, 5, 4), np.float32)
+    vals[0, 0, 0] = vals[0, 0, 3] = 1  # two voxels at the lowest z and y, x = 0 and 3
+    path = tmp_path / "v.nrrd"
+    write_nrrd(path, Grid(vals, (2.0, 1.0, 1.0), (0.0, 0.0, 0.0)))
+    kind, g, lo, hi, _ = load_source({"type": "volume", "path": str(path), "threshold": 0.5, "up": "-z"})
+    assert g.values[5, 4, 0] == 1 and g.values[5, 4, 3] == 1 and g.values.sum() == 2  # x kept: no mirror
+    np.testing.assert_allclose(lo, [0, 4, 10])
+    np.testing.assert_allclose(hi, [3, 4, 10])
+
+
+def test_the_field_grows_a_scan_only_where_the_texture_reaches():
+    from core.fields import reach, room_for
+    from core.grid import Grid
+    from core.schema import validate
+    s = validate({"texture": {"preset": "fire"}, "r_outer": 0.1})
+    needs = reach(s, 1.0)
+    below, above = np.array(needs[3]), np.array(needs[4])
+    assert np.allclose(below, 0.1) and np.allclose(above[:2], 0.1) and above[2] > 0.5  # flames go up
+    vol = Grid(np.arange(27, dtype=np.float32).reshape(3, 3, 3) + 5, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+    grown = room_for(vol, np.array([0.0, 0.0, 0.0]), np.array([2.0, 2.0, 4.5]))
+    assert grown.shape == (6, 3, 3) and np.array_equal(grown.origin, vol.origin)  # only z, only above
+    assert np.all(grown.values[3:] == 5) and np.array_equal(grown.values[:3], vol.values)  # background
+    assert room_for(vol, np.zeros(3), np.full(3, 2.0)) is vol

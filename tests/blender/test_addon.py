@@ -105,6 +105,30 @@ def test_render_image_on_the_chess_pawn(fresh, tmp_path):
     assert px[..., 3].max() > 0.5 and px[..., :3].max() > 0.3
 
 
+@pytest.mark.parametrize("preset", ["fire", "fur"])
+def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_does(fresh, preset):
+    """Same defaults on both sides: Blender's OBJ import and core's reader agree on which way is
+    up, and untouched settings send nothing core would not assume."""
+    if not PAWN.exists():
+        pytest.skip(f"{PAWN} not found")
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.wm.obj_import(filepath=str(PAWN))
+    ht = bpy.context.scene.hypertexture
+    ht.preset = preset
+    ht.width = ht.height = 64
+    ht.camera = "AUTO"
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    assert scene["texture"] == {"preset": preset} and "unit" not in scene and "r_outer" not in scene
+    assert "step_voxels" not in scene["march"]
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    mine = image_array(bpy.data.images["Hypertexture"])
+    cli, _ = fresh.core.scene.render({"source": {"type": "mesh", "path": str(PAWN)}, "texture": {"preset": preset},
+                                      "image": {"width": 64, "height": 64, "background": None}})
+    a, b = mine[..., 3] > 0.5, cli[..., 3] > 0.5
+    assert (a & b).sum() / (a | b).sum() > 0.95  # the same object, the same way up, framed alike
+    assert np.abs(mine - cli).mean() < 0.02
+
+
 def test_exr_output_keeps_float_values(suzanne, fresh, tmp_path):
     ht = bpy.context.scene.hypertexture
     ht.output_path = str(tmp_path / "s.exr")
