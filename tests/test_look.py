@@ -102,3 +102,20 @@ def test_the_field_grows_a_scan_only_where_the_texture_reaches():
     assert grown.shape == (6, 3, 3) and np.array_equal(grown.origin, vol.origin)  # only z, only above
     assert np.all(grown.values[3:] == 5) and np.array_equal(grown.values[:3], vol.values)  # background
     assert room_for(vol, np.zeros(3), np.full(3, 2.0)) is vol
+
+
+def test_fur_strands_do_not_depend_on_the_fields_voxel_size():
+    """Strands are evaluated from their roots, not stored in the field: a field whose voxels
+    are ten times a strand's width still gives a furry outline."""
+    outlines = []
+    for res in (24, 48):
+        _, _, lo, hi, _ = load_source(SRC)
+        base = {"source": SRC, "camera": object_camera(lo, hi), "field": {"resolution": res},
+                "image": {"width": 96, "height": 96, "background": None}}
+        thin = 1e-3 * float((hi - lo).max())
+        bare, _ = render({**base, "texture": {"chain": []}, "r_inner": -thin, "r_outer": thin}, cache=CACHE)
+        img, info = render({**base, "texture": {"preset": "fur"}}, cache=CACHE)
+        m = measure(img, bare, "fur")
+        assert m["met"], (res, m)
+        outlines.append(m["outline"])
+    assert abs(outlines[0] - outlines[1]) < 0.25 * outlines[1]
