@@ -75,11 +75,14 @@ def _refuse(cond, message):
 
 
 def _mesh_grid(surface, grid, band, need, cache, what):
+    """The clip mesh's field over the object grid's whole world box, on cubic voxels of its
+    smallest spacing (an anisotropic scan's grid has fewer voxels along its coarse axis, so
+    its shape would cut the box short)."""
     h = float(grid.spacing.min())
+    bounds = grid.bounds()
     key = ("clip", fingerprint({k: v for k, v in surface.items() if k != "invert"}),
-           tuple(np.round(grid.origin, 9)), grid.shape, h, band)
-    return cache.get(key, lambda: mesh_distance_field(*io.mesh_arrays(surface, what), h, band,
-                                                       bounds=grid.bounds(), shape=grid.shape))
+           tuple(np.round(grid.origin, 9)), tuple(np.round(bounds[1], 9)), h, band)
+    return cache.get(key, lambda: mesh_distance_field(*io.mesh_arrays(surface, what), h, band, bounds=bounds))
 
 
 def _field_grid(surface, grid, band, need, cache, what):

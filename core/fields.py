@@ -14,10 +14,10 @@ import numpy as np
 from . import io, shapes
 from .cache import FieldCache, fingerprint
 from .distance import distance_field, segment
-from .grid import Grid
+from .grid import Grid, resample
 from .mesh import mesh_distance_field
 from .soft import check_radii
-from .texture import displacement_bound, displacement_box, exact_reach, to_world
+from .texture import displacement_bound, displacement_box, exact_reach, surface_reach, to_world
 from .triangles import check_mesh
 
 SHAPES = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3), "box": shapes.box_mesh}
@@ -43,6 +43,7 @@ def _check_mesh(src):
 
 
 VOLUME_UP = ("z", "-z")
+FIELD_RESOLUTION = 96  # a mesh field's voxels along the longest side, unless the scene says
 
 
 def _check_volume(src):
@@ -178,14 +179,16 @@ def reach(s, unit):
 
     D(p) > 0 needs d(p + b) < r_outer for an offset b in the displacement box [b_lo, b_hi],
     so p lies within [lo - r_outer - b_hi, hi + r_outer - b_lo]: fire, whose lookups move
-    down, reaches far above the object and only r_outer below it.
+    down, reaches far above the object and only r_outer below it. Fur reaches its strands'
+    length beyond that on every side (``surface_reach``).
     """
     r_inner, r_outer = radii(s, unit)
     texs = world_textures(s, unit)
     amax = max(displacement_bound(t) for t in texs)
     boxes = [displacement_box(t) for t in texs]
-    below = r_outer + np.max([b[1] for b in boxes], axis=0)
-    above = r_outer - np.min([b[0] for b in boxes], axis=0)
+    out = r_outer + max(surface_reach(t) for t in texs)
+    below = out + np.max([b[1] for b in boxes], axis=0)
+    above = out - np.min([b[0] for b in boxes], axis=0)
     return (r_outer + amax, r_outer + 0.5 * amax, max([r_outer] + [exact_reach(t) for t in texs]),
             tuple(below.tolist()), tuple(above.tolist()))
 
@@ -194,6 +197,20 @@ def combine_needs(needs):
     """The needs of several frames together: the largest of each."""
     return (max(n[0] for n in needs), max(n[1] for n in needs), max(n[2] for n in needs),
             tuple(np.max([n[3] for n in needs], axis=0).tolist()), tuple(np.max([n[4] for n in needs], axis=0).tolist()))
+
+
+def volume_voxels(volume, f):
+    """A scan's voxels for its field: its own unless the scene's ``field`` asks for others
+    (``voxel_size``, or ``resolution`` voxels along the longest side), then resampled to
+    cubic voxels of that size (``core.grid.resample``)."""
+    if "voxel_size" in f:
+        h = float(f["voxel_size"])
+    elif "resolution" in f:
+        lo, hi = volume.bounds()
+        h = float((hi - lo).max()) / int(f["resolution"])
+    else:
+        return volume
+    return resample(volume, h)
 
 
 def room_for(volume, lo, hi):
@@ -211,12 +228,13 @@ def room_for(volume, lo, hi):
     return Grid(values, volume.spacing, volume.origin - before * volume.spacing)
 
 
-def build_field(s, cache=None, needs=None):
+def build_field(s, cache=None, needs=None, progress=None):
     """The distance field (a ``Field``) of a validated scene, exact within the band it needs.
 
     ``needs``: what to build for (``reach``) instead of the scene's own, e.g. the largest
     over an animation (``combine_needs``). Reuse the result as
-    ``render(scene, field=...)``.
+    ``render(scene, field=...)``. ``progress(fraction)`` is called while a distance field is
+    computed (not when it comes from the cache) and may raise to cancel.
     """
     cache = cache if cache is not None else FieldCache(capacity=2)
     skey = fingerprint(s["source"])
@@ -226,9 +244,11 @@ def build_field(s, cache=None, needs=None):
     band_reach, frame_reach, r_exact, below, above = needs if needs is not None else reach(s, unit)
     f = s["field"]
     if kind == "volume":
-        h = float(data.spacing.min())  # a volume brings its own voxels
+        data = volume_voxels(data, f)
+        h = float(data.spacing.min())
     else:
-        h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * band_reach) / int(f.get("resolution", 96))
+        h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * band_reach) / int(
+            f.get("resolution", FIELD_RESOLUTION))
     # The grid reaches a few voxels beyond the reach, so empty-space skipping has room to see
     # (see core.render). Mesh distances are exact only where the soft object reads them
     # (r_outer, or a fur filament's extent, plus the cells trilinear lookups and normals
@@ -238,13 +258,13 @@ def build_field(s, cache=None, needs=None):
         exact = max(r_exact, 0.0) + 3 * float(np.sqrt(3.0)) * h
         pad = np.full(3, band)
         grid = cache.get(("field", skey, h, band, exact), lambda: mesh_distance_field(
-            data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt"))
+            data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt", progress=progress))
     else:
         # The scan's own voxels, grown where the texture reaches past its edge (plus the
         # cells skipping looks through).
         vol = room_for(data, lo - np.asarray(below) - 8 * h, hi + np.asarray(above) + 8 * h)
-        grid = cache.get(("field", skey, band, vol.shape, tuple(vol.origin)),
-                         lambda: distance_field(vol, s["source"]["threshold"], band=band))
+        grid = cache.get(("field", skey, band, vol.shape, tuple(vol.origin), tuple(vol.spacing)),
+                         lambda: distance_field(vol, s["source"]["threshold"], band=band, progress=progress))
     # The camera frames the object and about half of what the texture can reach, on the
     # sides where it reaches (fire's flames above, not below).
     view = (lo - np.minimum(below, frame_reach), hi + np.minimum(above, frame_reach))

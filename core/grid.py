@@ -83,6 +83,22 @@ class Grid:
         return out.reshape(idx.shape[:-1])
 
 
+def resample(grid, voxel, chunk=1 << 20):
+    """``grid`` on cubic voxels of size ``voxel`` over the same box of voxel centres
+    (trilinear; an anisotropic scan becomes isotropic). Returns a float32 Grid."""
+    lo, hi = grid.bounds()
+    n = np.floor((hi - lo) / voxel + 1e-9).astype(np.int64) + 1  # x, y, z
+    if float(np.prod(n.astype(np.float64))) * 4 > 8 << 30:
+        raise ValueError(f"field.voxel_size {voxel:.4g} would resample the volume to {n[0]} x {n[1]} x {n[2]} "
+                         f"voxels: choose a larger voxel size or a lower resolution")
+    out = np.empty(int(np.prod(n)), np.float32)
+    shape = tuple(int(x) for x in n[::-1])
+    for i in range(0, out.size, chunk):  # world points a chunk at a time: 24 bytes each
+        idx = np.stack(np.unravel_index(np.arange(i, min(i + chunk, out.size)), shape), axis=1)
+        out[i:i + chunk] = grid.sample(lo + idx[:, ::-1] * voxel, outside=float(np.min(grid.values)))
+    return Grid(out.reshape(shape), np.full(3, float(voxel)), lo[::-1].copy())
+
+
 def trilinear(values, idx, outside=np.nan):
     """Trilinear interpolation of a 3-D array at continuous (z, y, x) indices, shape (n, 3)."""
     v = np.asarray(values)
@@ -96,15 +112,17 @@ def trilinear(values, idx, outside=np.nan):
     # Clamp the base corner so points on the far face interpolate inside the last cell.
     base = np.minimum(np.floor(q).astype(np.intp), np.maximum(shape - 2, 0))
     t = q - base
-    z0, y0, x0 = base.T
-    z1 = np.minimum(z0 + 1, shape[0] - 1)
-    y1 = np.minimum(y0 + 1, shape[1] - 1)
-    x1 = np.minimum(x0 + 1, shape[2] - 1)
+    # The eight corners as offsets into the flat array (one gather each, not a 3-D index);
+    # an axis of one voxel has no second corner.
+    stride = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.intp)
+    dz, dy, dx = np.where(shape > 1, stride, 0)
+    i000 = base @ stride
+    flat = v.reshape(-1)
     tz, ty, tx = t.T
-    c00 = v[z0, y0, x0] * (1 - tx) + v[z0, y0, x1] * tx
-    c01 = v[z0, y1, x0] * (1 - tx) + v[z0, y1, x1] * tx
-    c10 = v[z1, y0, x0] * (1 - tx) + v[z1, y0, x1] * tx
-    c11 = v[z1, y1, x0] * (1 - tx) + v[z1, y1, x1] * tx
+    c00 = flat.take(i000) * (1 - tx) + flat.take(i000 + dx) * tx
+    c01 = flat.take(i000 + dy) * (1 - tx) + flat.take(i000 + dy + dx) * tx
+    c10 = flat.take(i000 + dz) * (1 - tx) + flat.take(i000 + dz + dx) * tx
+    c11 = flat.take(i000 + dz + dy) * (1 - tx) + flat.take(i000 + dz + dy + dx) * tx
     c0 = c00 * (1 - ty) + c01 * ty
     c1 = c10 * (1 - ty) + c11 * ty
     out[inside] = c0 * (1 - tz) + c1 * tz

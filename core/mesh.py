@@ -62,7 +62,7 @@ class _Scatter:
         return hit, (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64)
 
 
-def _visit(tri, f, grid, band, scatter):
+def _visit(tri, f, grid, band, scatter, tick=None):
     """Every voxel within ``band`` of the mesh, with candidate triangles, into ``scatter``.
 
     The candidates are the triangles whose face, edge or vertex region holds the voxel
@@ -85,13 +85,36 @@ def _visit(tri, f, grid, band, scatter):
         scatter.add(xyz[ok] @ nx, d2[ok], t[ok])
 
     jobs = [(job, reg) for reg in groups for job in voronoi.scan(reg, grid.shape[::-1])]
-    map_chunks(lambda jr: run(*jr), jobs)
+    map_chunks(lambda jr: run(*jr), jobs, tick=tick)
 
 
 # ----------------------------------------------------------------------- sign
 
+def weld(v, f):
+    """Faces re-indexed so that vertices at one position share one index.
+
+    CAD exports (STL) give every triangle its own three vertices; pseudonormals keyed by
+    index would then see every edge as a boundary and every vertex as one triangle's, and
+    the sign near sharp edges would go wrong.
+    """
+    _, inv = np.unique(v, axis=0, return_inverse=True)
+    return inv.reshape(-1)[f]
+
+
+def snap(v, tolerance):
+    """Vertices that round to the same cell of size ``tolerance`` moved to their mean, so
+    that nearly coincident corners (a soup written with rounding) become one point; the
+    faces keep their indices. Distances change by about ``tolerance`` at most."""
+    _, inv, counts = np.unique(np.round(v / tolerance), axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    mean = np.zeros((len(counts), 3))
+    np.add.at(mean, inv, v)
+    return (mean / counts[:, None])[inv]
+
+
 def _pseudonormals(v, f, tri):
-    """Angle-weighted vertex normals, edge normals (sum of adjacent faces), face normals."""
+    """Angle-weighted vertex normals, edge normals (sum of adjacent faces), face normals.
+    ``f`` indexes vertices by position (``weld``), so how a file shares vertices does not matter."""
     fn = unit(tri.n)[0]
     vn = np.zeros_like(v)
     for i in range(3):
@@ -165,7 +188,7 @@ def mesh_grid(vertices, voxel_size, band, bounds=None, shape=None):
 
 
 def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=None, shape=None,
-                        max_bytes=4 << 30, far="band"):
+                        max_bytes=4 << 30, far="band", progress=None, weld_tolerance=0.0):
     """Signed distance field of a triangle mesh (or several, concatenated), exact in a band.
 
     Parameters
@@ -188,6 +211,11 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         A renderer needs exact values only where the soft region is and a lower bound
         elsewhere (for sphere tracing), so a narrow band with "edt" serves it at a fraction
         of the cost of a band as wide as the grid.
+    progress : optional ``progress(fraction)``, called as the work goes (between chunks of
+        the triangle scan, then between stages); it may raise to cancel.
+    weld_tolerance : vertices at one position count as one for the sign's pseudonormals
+        (``weld``), whatever their indices; with a tolerance > 0, vertices within about that
+        distance are first moved together (``snap``). The faces are kept as given.
 
     Returns
     -------
@@ -197,6 +225,8 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     if far not in ("band", "edt"):
         raise ValueError(f"far must be 'band' or 'edt', got {far!r}")
     v, f = check_mesh(vertices, faces)
+    if weld_tolerance > 0:
+        v = snap(v, weld_tolerance)
     band = float(band)
     if not np.isfinite(band) or band <= 0:
         raise ValueError(f"band must be a positive finite distance, got {band}")
@@ -211,7 +241,8 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     grid = Grid(np.zeros(shp, np.float32), grid0.spacing, grid0.origin)
     tri = Triangles(v, f)
     scatter = _Scatter(nvox)
-    _visit(tri, f, grid, band, scatter)
+    tick = (lambda x: progress(0.7 * x)) if progress is not None else None
+    _visit(tri, f, grid, band, scatter, tick)
     hit, near_tri = scatter.nearest()
     flat = np.flatnonzero(hit)
     t = near_tri[flat]
@@ -220,6 +251,8 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     out = np.full(nvox, np.float32(band))
     dist = np.sqrt(d2)
     out[flat] = dist
+    if progress is not None:
+        progress(0.8)
     if far == "edt" and not hit.all():
         near = np.zeros(nvox, dtype=bool)
         near[flat[dist <= band]] = True
@@ -227,7 +260,9 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         miss = ~hit
         out[miss] = np.maximum(np.float32(band), band + e[miss] - float(np.linalg.norm(grid.spacing)))
     if signed:
-        fn, en, vn = _pseudonormals(v, f, tri)
+        if progress is not None:
+            progress(0.9)
+        fn, en, vn = _pseudonormals(v, weld(v, f), tri)
         N = np.where((region == 0)[:, None], fn[t], 0.0)
         e = (region >= 1) & (region <= 3)
         N[e] = en[t[e], region[e] - 1]

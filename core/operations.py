@@ -8,8 +8,11 @@ scale to world units), its stage, its evaluation and what it means for the rende
 * ``stage`` "density": it reshapes the density after eq. 14; ``evaluate(st, D, ctx) -> D``.
 * ``box(st) -> (lo, hi)``: the per-axis range of the offset q - p it can make (empty-space
   skipping); offsets of successive steps add. ``bound(st)``: the largest distance it can
-  move a point or reach beyond the surface (the field's band). ``exact(st)``: the distance
+  move a point or, for a density step, reach beyond the surface without moving lookups
+  (fur's filaments; ``core.texture.surface_reach``): the field's band. ``exact(st)``: the distance
   from the surface up to which it reads the distance field directly (fur's filaments).
+  ``finest(st)``: the voxel size that resolves what it makes (a baked volume's voxels).
+  ``solid(st)``: whether D = 1 stays 1 (a bake leaves the hidden depths unevaluated).
 
 ``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
 chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
@@ -43,6 +46,8 @@ class Op:
     box: object = _zero
     bound: object = lambda st: 0.0
     exact: object = lambda st: 0.0
+    finest: object = lambda st: np.inf
+    solid: object = lambda st: True
     doc: str = ""
     shared: tuple = field(default=())  # parameters a preset override sets on every such step
 
@@ -82,6 +87,14 @@ def _warp_box(st):
     return lo, hi
 
 
+def _warp_finest(st):
+    """Half the top octave's wavelength (Nyquist's two voxels a cycle) for smooth noise and
+    fractal sums; a quarter for turbulence, whose |noise| creases need more to keep."""
+    top = st["frequency"] * (1.0 if st["kind"] == "noise" else 2.0 ** (np.ceil(st["octaves"]) - 1))
+    per = 0.25 if st["kind"] == "turbulence" else 0.5
+    return per / top if top > 0 and st["amplitude"] > 0 else np.inf
+
+
 def _warp(st, p, ctx):
     a = st["amplitude"] * st["sign"]
     out = p.copy()
@@ -105,7 +118,7 @@ register(Op("warp", {
     "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
     "sign": Param(1.0, -1, 1),
 }, "position", _warp, box=_warp_box,
-    bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1),
+    bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1), finest=_warp_finest,
     shared=("frequency", "amplitude", "octaves"),
     doc="noise (Fig. 4a), turbulence (fire, 4d) or fractal noise (4c) added to p; one axis: melting (4b)"))
 
@@ -121,7 +134,8 @@ _shaping("gain", "g", dmf.gain, "two bias curves, eq. 5")
 _shaping("schlick_bias", "a", dmf.schlick_bias, "Schlick's rational bias")
 _shaping("schlick_gain", "a", dmf.schlick_gain, "Schlick's rational gain")
 register(Op("scale", {"k": Param(lo=0, hi=1e6)}, "density",
-            lambda st, D, ctx: np.clip(D * st["k"], 0.0, 1.0), doc="D times k, clamped"))
+            lambda st, D, ctx: np.clip(D * st["k"], 0.0, 1.0), solid=lambda st: st["k"] >= 1,
+            doc="D times k, clamped"))
 
 
 # ---- sine bands ---------------------------------------------------------------------------
@@ -136,7 +150,8 @@ register(Op("sine", {
     "frequency": Param(1.0, 0, 1e6, world="inverse"),
     "depth": Param(0.5, 0, 1),
     "phase": Param(0.0, -1e6, 1e6, doc="in turns: 0.25 makes it a cosine"),
-}, "density", _sine, doc="bands: D *= 1 - depth (1 - sin) / 2"))
+}, "density", _sine, finest=lambda st: 0.25 / st["frequency"] if st["frequency"] > 0 else np.inf,
+    solid=lambda st: st["depth"] == 0, doc="bands: D *= 1 - depth (1 - sin) / 2"))
 
 
 # ---- curled fur (Fig. 4e) -------------------------------------------------------------------
@@ -144,11 +159,6 @@ register(Op("sine", {
 def fur_reach(st):
     """How far a fur step's filaments reach from the surface."""
     return st["length"] + st["radius"]
-
-
-def _fur_box(st):
-    r = fur_reach(st)
-    return np.full(3, -r), np.full(3, r)
 
 
 def _fur(st, D, ctx):
@@ -188,5 +198,5 @@ register(Op("fur", {
     "length": Param(0.1, 1e-6, 10, world="length", doc="filament length"),
     "radius": Param(0.006, 1e-7, 10, world="length", doc="filament radius"),
     "curl": Param(0.0, -1e3, 1e3, world="inverse", doc="turns per unit length"),
-}, "density", _fur, box=_fur_box, bound=fur_reach, exact=fur_reach,
+}, "density", _fur, bound=fur_reach, exact=fur_reach, finest=lambda st: st["radius"],
     shared=("spacing", "length", "radius", "curl"), doc="curled fur, Fig. 4e"))

@@ -2,16 +2,37 @@
 target have two cores or more."""
 from __future__ import annotations
 
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
 THREADS = 2
 
 
-def map_chunks(fn, items, threads=None):
-    """Call ``fn`` on every item, on ``threads`` threads (default ``THREADS``); results in order."""
+def map_chunks(fn, items, threads=None, tick=None):
+    """Call ``fn`` on every item, on ``threads`` threads (default ``THREADS``); results in order.
+
+    ``tick(fraction done)``, if given, is called in the caller's thread as items finish
+    (so it may touch what only that thread may); it may raise (a cancel) to stop: no
+    item is begun after that, and the call ends once the few in flight (twice the
+    threads) are done.
+    """
     items = list(items)
     n = THREADS if threads is None else threads
+    total = max(len(items), 1)
     if len(items) < 2 or n < 2:
-        return [fn(it) for it in items]
+        out = []
+        for it in items:
+            out.append(fn(it))
+            if tick is not None:
+                tick(len(out) / total)
+        return out
     with ThreadPoolExecutor(n) as ex:
-        return list(ex.map(fn, items))
+        if tick is None:
+            return list(ex.map(fn, items))
+        todo, pending, out = deque(items), deque(), []
+        while todo or pending:
+            while todo and len(pending) < 2 * n:
+                pending.append(ex.submit(fn, todo.popleft()))
+            out.append(pending.popleft().result())
+            tick(len(out) / total)
+        return out

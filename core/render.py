@@ -1,4 +1,4 @@
-"""Rendering a scene: the medium of one frame, then an image (``render``) or a volume (``bake``).
+"""Rendering a scene: the medium of one frame, then an image (``render``); ``core.bake`` bakes it.
 
 The medium is what both share: the validated scene, its distance field, the sampler
 (textures, layers, clips) and the empty-space skipping bound.
@@ -13,11 +13,11 @@ import numpy as np
 from . import animation, control
 from .cache import FieldCache, fingerprint
 from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
-from .grid import Grid, swept_minimum
+from .grid import swept_minimum
 from .march import auto_camera, camera_rays, march, ray_box
 from .noise import pixel_jitter
 from .schema import validate
-from .texture import displacement_bound, displacement_box, make_sampler
+from .texture import displacement_bound, displacement_box, make_sampler, surface_reach
 
 
 class Cancelled(Exception):
@@ -37,6 +37,7 @@ class Medium:
     r_outer: float
     amax: float
     t_field: float
+    done: float = 0.0  # the share of the run's progress the field build took (0: cached)
 
 
 def animation_reach(scene, s, unit):
@@ -56,7 +57,7 @@ def _step(s, texs, h):
     return min(t["step"] for t in texs) * h
 
 
-def _skip(field, boxes, r_outer):
+def _skip(field, boxes, r_outer, reach_out=0.0):
     """Empty-space skipping (Hart 1996): a safe distance from p to anywhere D can be non-zero.
 
     D(p) > 0 needs the trilinear field below r_outer at q = p + b for an offset b in the
@@ -66,7 +67,8 @@ def _skip(field, boxes, r_outer):
     field over that box widened by three cells in all (the cells of p, of p + b and of its
     nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
     corners of p's cell and hence at their trilinear mean. Jumping t <= G(p) - |h| - r_outer
-    is therefore safe.
+    is therefore safe. Density steps that read d at p itself and reach ``reach_out`` beyond
+    the surface (fur) need d(p) < reach_out: subtracting it too keeps the jump safe.
     """
     grid = field.grid
     key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
@@ -76,20 +78,39 @@ def _skip(field, boxes, r_outer):
         if key not in field.memo:
             field.memo[key] = swept_minimum(grid, key[0], key[1])
         d = field.memo[key].sample(p)
-        return np.where(np.isnan(d), 0.0, d - r_outer - slack)
+        return np.where(np.isnan(d), 0.0, d - r_outer - slack - reach_out)
     return skip
 
 
-def medium(scene, frame=None, field=None, cache=None, light=None):
-    """The ``Medium`` of ``scene`` at ``frame`` (building or reusing its field)."""
+FIELD_SHARE = 0.3  # of a run's progress bar, when it builds its distance field
+
+
+def later(progress, start):
+    """``progress`` for the rest of a run whose first ``start`` is done (None stays None)."""
+    if progress is None or start == 0:
+        return progress
+    return lambda f: progress(start + (1.0 - start) * f)
+
+
+def medium(scene, frame=None, field=None, cache=None, light=None, progress=None):
+    """The ``Medium`` of ``scene`` at ``frame`` (building or reusing its field).
+
+    ``progress(fraction)``, if given, follows the field's build over the first
+    ``FIELD_SHARE`` (``Medium.done`` says whether one was built) and may raise to cancel.
+    """
     cache = cache if cache is not None else FieldCache(capacity=4)
     s = validate(scene, frame)
     t0 = time.perf_counter()
+    built = []
+
+    def building(f):
+        built.append(f)
+        progress(FIELD_SHARE * f)
     if field is None:
         unit = texture_unit(s, cached_source(s["source"], cache))
         # Every frame of an animation needs the same reach (all frames'): find it once.
         needs = cache.memo(("reach", fingerprint(scene), unit), lambda: animation_reach(scene, s, unit))
-        field = build_field(s, cache, needs)
+        field = build_field(s, cache, needs, building if progress is not None else None)
     t_field = time.perf_counter() - t0
     grid = field.grid
     r_inner, r_outer = radii(s, field.unit)
@@ -125,8 +146,9 @@ def medium(scene, frame=None, field=None, cache=None, light=None):
         layers = [(control.clip_weight(layer, grid, field.room, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
         sample = control.layered_sampler(sample, sigma(texs[0]), layers)
-    skip = _skip(field, [displacement_box(t) for t in texs], r_outer)
-    return Medium(s, field, sample, skip, sigma(texs[0]), _step(s, texs, h), r_inner, r_outer, amax, t_field)
+    skip = _skip(field, [displacement_box(t) for t in texs], r_outer, max(surface_reach(t) for t in texs))
+    return Medium(s, field, sample, skip, sigma(texs[0]), _step(s, texs, h), r_inner, r_outer, amax, t_field,
+                  FIELD_SHARE if built else 0.0)
 
 
 def render(scene, field=None, frame=None, cache=None, progress=None):
@@ -137,7 +159,7 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     so fields are built once per source, voxel size and band; ``progress(fraction)`` is
     called as rays finish and may raise ``Cancelled``.
     """
-    md = medium(scene, frame, field, cache)
+    md = medium(scene, frame, field, cache, progress=progress)
     s, grid = md.s, md.field.grid
     m = s["march"]
     lo, hi = grid.bounds()
@@ -148,7 +170,7 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     jit = pixel_jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
     t1 = time.perf_counter()
     rgba, stats = march(org, dirs, tn, tf, md.sample, md.step, md.skip if m.get("skip", True) else None, jit,
-                        float(m.get("epsilon", 1e-3)), md.sigma, progress=progress)
+                        float(m.get("epsilon", 1e-3)), md.sigma, progress=later(progress, md.done))
     t_march = time.perf_counter() - t1
     img = rgba.reshape(H, W, 4)
     bg = s["image"].get("background")
@@ -164,41 +186,6 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
             "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
             "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
     return img.astype(np.float32), info
-
-
-def bake(scene, field=None, frame=None, cache=None, progress=None, chunk=1 << 18):
-    """The hypertexture as a volume on the field's voxels, for a volume renderer (OpenVDB).
-
-    Returns (density, colour, info): ``density`` a Grid of float32 extinction per world unit
-    (sigma * D, so a volume shader of density 1 gives the optical depth ``render`` uses),
-    ``colour`` a float32 (nz, ny, nx, 3) array: the emission of emissive (ramp) textures,
-    else the unlit albedo (the volume renderer does the lighting). Voxels the skip bound
-    proves empty are set to 0 without evaluating the texture.
-    """
-    light = {**(validate(scene, frame).get("light") or {}), "ambient": 1.0, "normals": "field"}
-    md = medium(scene, frame, field, cache, light=light)
-    grid = md.field.grid
-    t1 = time.perf_counter()
-    n = int(np.prod(grid.shape))
-    ext = np.zeros(n, np.float32)
-    rgb = np.zeros((n, 3), np.float32)
-    idx = np.stack(np.unravel_index(np.arange(n), grid.shape), axis=1)
-    pts = grid.index_to_world(idx.astype(np.float64))
-    live = np.flatnonzero(md.skip(pts) <= 0)
-    del idx
-    for k in range(0, len(live), chunk):
-        if progress is not None:
-            progress(k / max(len(live), 1))
-        sel = live[k:k + chunk]
-        out = md.sample(pts[sel])
-        ext[sel] = out[2] if len(out) > 2 else md.sigma * out[0]
-        rgb[sel] = out[1]
-    if progress is not None:
-        progress(1.0)
-    density = Grid(ext.reshape(grid.shape), grid.spacing, grid.origin)
-    info = {"field_seconds": md.t_field, "bake_seconds": time.perf_counter() - t1, "voxels": n,
-            "evaluated": int(len(live)), "grid": grid.shape, "voxel_size": float(grid.spacing.min())}
-    return density, rgb.reshape(grid.shape + (3,)), info
 
 
 def render_frames(scene, cache=None, frames=None, progress=None):

@@ -10,6 +10,8 @@
                 {"type": "volume", "path": "head.raw", "threshold": 0.5,
                  "raw": {"shape": [z, y, x], "dtype": "uint8", "spacing": [dz, dy, dx]}},
       "field": {"resolution": 96} | {"voxel_size": 0.02},        # voxels along the longest side
+                 # (a mesh's default: 96); a volume keeps its own voxels unless one is given,
+                 # then it is resampled to cubic voxels of that size
       "unit": "feature" | "size" | 0.5,   # the world length of one texture unit: the object's feature
                  # size (default: between its thickness and extent, core.fields.feature_size), its
                  # largest side, or a length (1.0: texture lengths are world units)
@@ -24,6 +26,8 @@
       "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},   # null: transparent
       "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001},     # step: world units
                  # (or "step_voxels"; default: the texture's own, about one voxel)
+      "bake": {"voxel_size": 0, "detail": 1, "memory": 0},   # a baked volume's voxels (core.bake):
+                 # 0: the texture's finest length over detail; memory: GiB allowed (0: 3/4 of free)
       "seed": 0,
       "animation": {"frames": [1, 24], "tracks": [{"path": "texture.frequency",
                     "keys": [[1, 1.0], [24, 4.0]], "interpolation": "linear"}]}
@@ -39,17 +43,19 @@ in memory (the Blender add-on does so); files hold lists.
 
 This module is the public face of the scene; the work lives by concept: ``core.schema``
 (defaults, validation), ``core.fields`` (source types, fields), ``core.cache``,
-``core.render`` (the medium, render, bake, frames), ``core.control`` (clips, blending),
+``core.render`` (the medium, render, frames), ``core.bake`` (voxel grids for a volume
+renderer), ``core.control`` (clips, blending),
 ``core.animation`` (tracks), ``core.texture`` and ``core.operations`` (textures).
 """
 from .animation import frame_path, frames, scene_at
 from .cache import FieldCache, fingerprint
 from .control import BARE, two_sided
 from .fields import Field, build_field
-from .render import Cancelled, Medium, bake, medium, render, render_frames
+from .bake import BakeGrid, bake, slabs
+from .render import Cancelled, Medium, medium, render, render_frames
 from .schema import DEFAULT, default_scene, resolve_texture, validate
 from .texture import is_emissive
 
-__all__ = ["BARE", "DEFAULT", "Cancelled", "Field", "FieldCache", "Medium", "bake", "build_field",
+__all__ = ["BARE", "DEFAULT", "BakeGrid", "Cancelled", "Field", "FieldCache", "Medium", "bake", "build_field",
            "default_scene", "fingerprint", "frame_path", "frames", "is_emissive", "medium", "render",
-           "render_frames", "resolve_texture", "scene_at", "two_sided", "validate"]
+           "render_frames", "resolve_texture", "scene_at", "slabs", "two_sided", "validate"]

@@ -12,20 +12,28 @@ import numpy as np
 
 from . import animation, presets
 from .control import BARE, validate_clip
-from .fields import check_source
-from .params import check
+from .fields import FIELD_RESOLUTION, check_source
+from .params import Param, check
 from .texture import LIGHT_PARAMS, validate_texture
 
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
-    "field": {"resolution": 96},
+    "field": {},  # a mesh: FIELD_RESOLUTION; a volume: its own voxels unless given
     "texture": {"preset": "fire"},
     "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
 KEYS = {"source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
-        "march", "seed", "animation"}
+        "march", "bake", "seed", "animation"}
+BAKE_PARAMS = {  # a baked volume's voxels (core.bake)
+    "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),
+    "detail": Param(1.0, 0.05, 16, doc="voxels per finest length, when voxel_size is 0"),
+    "memory": Param(0.0, 0, 1e6, doc="most memory a bake may take, GiB; 0: three quarters of what is free"),
+    "lighting": Param("baked", kind="choice", choices=("baked", "scene"),
+                      doc="lit textures: 'baked' emits core's own shading (the image as rendered); "
+                          "'scene' holds the albedo only, for the volume renderer's lamps to light"),
+}
 _WHOLE = ("source", "texture", "camera", "layers")  # replaced as a whole, never merged key by key
 
 
@@ -120,7 +128,7 @@ def _validate_settings(s):
     f = s["field"]
     if "voxel_size" in f and not (float(f["voxel_size"]) > 0):
         raise ValueError(f"field.voxel_size must be > 0, got {f['voxel_size']}")
-    if "voxel_size" not in f and not (8 <= int(f.get("resolution", 96)) <= 1024):
+    if "voxel_size" not in f and not (8 <= int(f.get("resolution", FIELD_RESOLUTION)) <= 1024):
         raise ValueError(f"field.resolution must be from 8 to 1024, got {f.get('resolution')}")
     m = s["march"]
     if m.get("step") is not None and not float(m["step"]) > 0:
@@ -129,6 +137,10 @@ def _validate_settings(s):
         raise ValueError(f"march.step_voxels must lie in [0.01, 100] (voxels), got {m['step_voxels']}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
+    b = s.get("bake", {})
+    if not isinstance(b, dict) or set(b) - set(BAKE_PARAMS):
+        raise ValueError(f"bake must be an object with keys {sorted(BAKE_PARAMS)}, got {b!r}")
+    s["bake"] = check(BAKE_PARAMS, b, "bake")
 
 
 def static(scene):

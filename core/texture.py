@@ -38,6 +38,7 @@ class ColourModel:
     params: dict
     base: object
     emissive: bool = False
+    finest: object = lambda col: np.inf  # the voxel size that resolves its pattern
 
 
 def _ramp(col, p, D, seed):
@@ -61,7 +62,8 @@ COLOURS = {
     "solid": ColourModel({"rgb": Param((0.8, 0.8, 0.8), kind="vec3")}, _solid),
     "bozo": ColourModel({"rgbs": Param(kind="data", doc="one colour per band"),
                          "bands": Param((-0.15, 0.15), kind="data", doc="noise values between bands"),
-                         "frequency": Param(1.0, 0, 1e6, world="inverse")}, _bozo),
+                         "frequency": Param(1.0, 0, 1e6, world="inverse")}, _bozo,
+                 finest=lambda col: 0.25 / col["frequency"] if col["frequency"] > 0 else np.inf),
 }
 DEFAULT_COLOUR = {"model": "solid"}
 LIGHT_PARAMS = {
@@ -124,6 +126,29 @@ def exact_reach(tex):
     return max([OPS[st["op"]].exact(st) for st in tex["chain"]], default=0.0)
 
 
+def finest_length(tex):
+    """The voxel size that resolves a (world-scaled) texture: the smallest of its steps' and
+    its colour model's ``finest`` (infinite when nothing in it has a length)."""
+    own = [OPS[st["op"]].finest(st) for st in tex["chain"]]
+    return float(min(own + [COLOURS[tex["colour"]["model"]].finest(tex["colour"])]))
+
+
+def move_bound(tex):
+    """Largest distance the position steps can move a lookup (the density steps move none)."""
+    return sum(OPS[st["op"]].bound(st) for st in tex["chain"] if OPS[st["op"]].stage == "position")
+
+
+def surface_reach(tex):
+    """How far beyond the surface the density steps make D non-zero by reading the distance
+    at the point itself (fur): an isotropic reach, added to the displacement box's."""
+    return sum(OPS[st["op"]].bound(st) for st in tex["chain"] if OPS[st["op"]].stage == "density")
+
+
+def keeps_solid(tex):
+    """Whether every step keeps D = 1 at 1 (so the soft object's core stays full density)."""
+    return all(OPS[st["op"]].solid(st) for st in tex["chain"])
+
+
 def displacement_box(tex):
     """Per-axis range [lo, hi] (x, y, z) of the offset q - p that the steps can make.
 
@@ -136,6 +161,31 @@ def displacement_box(tex):
         a, b = OPS[st["op"]].box(st)
         lo, hi = lo + a, hi + b
     return lo, hi
+
+
+class _Lookups:
+    """The field's distance and gradient at one array of points, each looked up once: the
+    soft object, fur and shading all read them there. Other points are looked up afresh."""
+
+    def __init__(self, p, distance, gradient):
+        self.p, self._fns, self._got = p, {"distance": distance, "gradient": gradient}, {}
+
+    def _at_p(self, key):
+        if key not in self._got:
+            self._got[key] = self._fns[key](self.p)
+        return self._got[key]
+
+    def distance(self, x):
+        return self._at_p("distance") if x is self.p else self._fns["distance"](x)
+
+    def gradient(self, x):
+        return self._at_p("gradient") if x is self.p else self._fns["gradient"](x)
+
+    def subset(self, key, mask, within=slice(None)):
+        """``key`` at p[mask][within]: from what is known at p, else looked up there."""
+        if key in self._got:
+            return self._got[key][mask][within]
+        return self._fns[key](self.p[mask][within])
 
 
 def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None):
@@ -161,16 +211,17 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
     shapes = [st for st in chain if OPS[st["op"]].stage == "density"]
 
     def density(p):
+        look = _Lookups(p, distance, gradient)
         q = p
         for i, st in moves:
             q = OPS[st["op"]].evaluate(st, q, SimpleNamespace(seed=seed, index=i))
-        D = soft_object(distance(q), r_inner, r_outer)
-        ctx = SimpleNamespace(p=p, seed=seed, distance=distance, gradient=gradient)
+        D = soft_object(look.distance(q), r_inner, r_outer)
+        ctx = SimpleNamespace(p=p, seed=seed, distance=look.distance, gradient=look.gradient)
         for st in shapes:
             D = OPS[st["op"]].evaluate(st, D, ctx)
-        return D, q
+        return D, q, look
 
-    def normals(p, q, D):
+    def normals(p, q, D, field_gradient):
         g = np.zeros_like(p)
         if normal_step is not None:
             e = float(normal_step)
@@ -179,29 +230,33 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
             g = -((Ds - D) / e).T  # the outward normal points down the density
         flat = np.linalg.norm(g, axis=1) <= 1e-12
         if flat.any():
-            g[flat] = gradient(q[flat])
+            g[flat] = field_gradient(flat)
         nrm = np.linalg.norm(g, axis=1, keepdims=True)
         return np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
 
-    def shade(p, q, D):
-        base = model.base(col, p, D, seed)
-        if model.emissive:
-            return base
-        lam = np.clip(normals(p, q, D) @ ldir, 0.0, 1.0)
-        rgb = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
-        if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
-            rgb = rgb * (0.45 + 0.55 * np.clip(np.nan_to_num(distance(p)) / fur_length, 0, 1))[:, None]
-        return rgb
-
     def sample(p):
-        D, q = density(p)
+        D, q, look = density(p)
         # Only samples with density show: colour (and normals, three evaluations more) there.
         rgb = np.zeros((len(p), 3))
         seen = D > 0
-        if seen.all():
-            rgb = shade(p, q, D)
-        elif seen.any():
-            rgb[seen] = shade(p[seen], q[seen], D[seen])
+        if not seen.any():
+            return D, rgb
+        m = slice(None) if seen.all() else seen
+        ps, qs, Ds = p[m], q[m], D[m]
+        base = model.base(col, ps, Ds, seed)
+        if model.emissive:
+            rgb[m] = base
+            return D, rgb
+
+        def field_gradient(flat):  # at the displaced points; at p itself it may be known
+            return gradient(qs[flat]) if q is not p else look.subset("gradient", m, flat)
+
+        lam = np.clip(normals(ps, qs, Ds, field_gradient) @ ldir, 0.0, 1.0)
+        shaded = base * (ambient + (1 - ambient) * lam[:, None]) * lrgb
+        if fur_length:  # filaments darken towards their roots (self-shadowing), so they read
+            d = look.subset("distance", m)
+            shaded = shaded * (0.45 + 0.55 * np.clip(np.nan_to_num(d) / fur_length, 0, 1))[:, None]
+        rgb[m] = shaded
         return D, rgb
 
     return sample

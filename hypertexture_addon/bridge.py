@@ -11,6 +11,7 @@ from mathutils import Vector
 
 from ..core import presets as _presets
 from ..core.mesh import combine
+from ..core.schema import BAKE_PARAMS
 from ..core.scene import DEFAULT, FieldCache, two_sided
 from ..core.soft import check_radii
 
@@ -146,6 +147,8 @@ def scene_dict(context, ht=None):
          "image": {"width": int(ht.width), "height": int(ht.height),
                    "background": None if ht.transparent else DEFAULT["image"]["background"]},
          "march": {"skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+    if ht.source == "VOLUME" and ht.volume_own_voxels:
+        s["field"] = {}  # the scan's own voxels
     if ht.texture_unit != "FEATURE":
         s["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
     if ht.step > 0:  # 0: the texture's own step
@@ -160,4 +163,29 @@ def scene_dict(context, ht=None):
     cam = context.scene.camera
     if ht.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
         s["camera"] = camera_dict(cam, ht.width, ht.height)
+    sun = scene_sun(context)
+    if sun is not None:
+        s["light"] = {"direction": sun_direction(sun)}
+    bake = {}
+    if ht.bake_voxel_size > 0:
+        bake["voxel_size"] = float(ht.bake_voxel_size)
+    if ht.bake_detail != BAKE_PARAMS["detail"].default:
+        bake["detail"] = float(ht.bake_detail)
+    if ht.bake_lighting.lower() != BAKE_PARAMS["lighting"].default:
+        bake["lighting"] = ht.bake_lighting.lower()
+    if bake:
+        s["bake"] = bake
     return s
+
+
+def scene_sun(context):
+    """The scene's strongest sun lamp that renders, or None."""
+    suns = [o for o in context.scene.objects
+            if o.type == "LIGHT" and o.data.type == "SUN" and not o.hide_render]
+    return max(suns, key=lambda o: o.data.energy, default=None)
+
+
+def sun_direction(obj):
+    """Towards a sun lamp (core's light direction): a sun shines down its local -Z axis."""
+    z = np.array(obj.matrix_world.col[2][:3], dtype=np.float64)
+    return (z / np.linalg.norm(z)).tolist()

@@ -12,7 +12,9 @@ import threading
 
 import bpy
 
-from ..core.scene import Cancelled, bake, frame_path, is_emissive, render, resolve_texture
+from ..core.bake import prepare, slabs
+from ..core.render import later
+from ..core.scene import Cancelled, frame_path, render
 from . import bridge, output
 
 
@@ -62,9 +64,11 @@ class _Runner:
         if _Runner._busy:
             self.report({"ERROR"}, "A Hypertexture job is already running: wait for it or press Esc")
             return None
+        self._made = []  # output folders this run created: removed again if it fails
         try:
             work, self._finish = self.plan(context)
         except ValueError as e:
+            output.remove_folders(self._made)
             self.report({"ERROR"}, str(e))
             return None
         self._job = _Job(work)
@@ -73,9 +77,11 @@ class _Runner:
     def _end(self, context):
         job = self._job
         if job.cancelled:
+            output.remove_folders(self._made)
             self.report({"WARNING"}, "Cancelled: nothing was changed")
             return {"CANCELLED"}
         if job.error is not None:
+            output.remove_folders(self._made)
             self.report({"ERROR"}, job.error)
             return {"CANCELLED"}
         try:
@@ -143,8 +149,12 @@ class _Runner:
         return {"PASS_THROUGH"}
 
 
-def _emissive(scene):
-    return is_emissive(resolve_texture(scene["texture"]))
+def _bake_to(path, scene, progress):
+    """Bake ``scene`` into a temporary VDB beside ``path``: (temporary path, core.bake.Bake,
+    active voxels per grid). The memory is checked before anything is allocated."""
+    bk = prepare(scene, cache=bridge.CACHE, progress=progress)
+    tmp, active = output.stage_vdb(path, bk.grid, slabs(bk, progress=later(progress, bk.md.done)))
+    return tmp, bk, active
 
 
 def _show(context, img):
@@ -162,9 +172,11 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
     def plan(self, context):
         ht = context.scene.hypertexture
         scene = bridge.scene_dict(context, ht)
-        path = output.check_writable(ht.output_path, "Output file") if ht.output_path else None
+        path = output.output_path(ht.output_path, "Output file") if ht.output_path else None
         if path and not path.lower().endswith((".png", ".exr")):
             raise ValueError(f"Output file '{ht.output_path}' must end in .png or .exr")
+        if path:
+            output.make_folder(path, "Output file", self._made)
         name = ht.image_name or "Hypertexture"
 
         def work(job):
@@ -191,22 +203,24 @@ class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
     def plan(self, context):
         ht = context.scene.hypertexture
         scene = bridge.scene_dict(context, ht)
-        path = output.check_writable(ht.vdb_path, "VDB file")
+        path = output.output_path(ht.vdb_path, "VDB file")
         if not path.lower().endswith(".vdb"):
             raise ValueError(f"VDB file '{ht.vdb_path}' must end in .vdb")
+        output.make_folder(path, "VDB file", self._made)
         output.openvdb()  # fail now, not after the work, if this Blender has none
-        emissive = _emissive(scene)
 
         def work(job):
             job.progress(0.0, "baking")
-            density, colour, info = bake(scene, cache=bridge.CACHE, progress=job.progress)
-            return output.stage_vdb(path, density, colour), info
+            return _bake_to(path, scene, job.progress)
 
         def finish(context, result):
-            tmp, info = result
+            tmp, bk, active = result
             os.replace(tmp, path)
-            obj = output.volume_object(context, "Hypertexture Volume", path, emissive)
-            return f"Hypertexture: baked {info['grid'][::-1]} voxels to {path} (object '{obj.name}')"
+            obj = output.volume_object(context, "Hypertexture Volume", path, bk.glows)
+            bg = bk.grid
+            nz, ny, nx = bg.shape
+            return (f"Hypertexture: baked {nx} x {ny} x {nz} voxels of {bg.voxel:.4g} ({active['density']:,} "
+                    f"active) to {path} (object '{obj.name}')")
         return work, finish
 
 
@@ -222,16 +236,17 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         frames = list(range(sc.frame_start, sc.frame_end + 1, max(1, sc.frame_step)))
         volumes = ht.animation_output == "VOLUMES"
         if volumes:
-            base = output.check_writable(ht.vdb_path, "VDB file")
+            base = output.output_path(ht.vdb_path, "VDB file")
             base = base if base.lower().endswith(".vdb") else base + ".vdb"
             paths = [frame_path(base, f) for f in frames]
+            output.make_folder(paths[0], "VDB file", self._made)
         else:
             fmt = sc.render.image_settings.file_format
             if fmt not in ("PNG", "OPEN_EXR"):
                 raise ValueError(f"Animation images are written as PNG or OpenEXR: set the output format "
                                  f"(Output Properties) to one of them, not {fmt}")
-            paths = [bpy.path.abspath(sc.render.frame_path(frame=f)) for f in frames]
-            output.check_writable(paths[0], "Animation output path")
+            paths = [output.output_path(sc.render.frame_path(frame=f), "Animation output path") for f in frames]
+            output.make_folder(paths[0], "Animation output path", self._made)
         # Blender evaluates keyframes on frame change, so read the properties frame by frame.
         current = sc.frame_current
         scenes = []
@@ -241,17 +256,17 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                 scenes.append(bridge.scene_dict(context, ht))
         finally:
             sc.frame_set(current)
-        emissive = _emissive(scenes[0])
 
         def work(job):
-            done = []
+            done, glows = [], []
             try:
                 for i, (f, scene) in enumerate(zip(frames, scenes)):
                     def step(x, i=i, f=f):
                         job.progress((i + x) / len(frames), f"frame {f}")
                     if volumes:
-                        density, colour, _ = bake(scene, cache=bridge.CACHE, progress=step)
-                        done.append(output.stage_vdb(paths[i], density, colour))
+                        tmp, bk, _ = _bake_to(paths[i], scene, step)
+                        done.append(tmp)
+                        glows.append(bk.glows)
                     else:
                         done.append(render(scene, cache=bridge.CACHE, progress=step)[0])
             except BaseException:
@@ -259,16 +274,17 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                     if isinstance(t, str) and os.path.exists(t):
                         os.remove(t)
                 raise
-            return done
+            return done, any(glows)
 
         def finish(context, result):
+            result, glows = result
             for p, item in zip(paths, result):
                 if volumes:
                     os.replace(item, p)
                 else:
                     output.write_image(p, item)
             if volumes:
-                output.volume_object(context, "Hypertexture Volume", paths[0], emissive,
+                output.volume_object(context, "Hypertexture Volume", paths[0], glows,
                                      sequence=(frames[0], len(frames)))
             return f"Hypertexture: {len(frames)} frames written ({paths[0]} ... {paths[-1]})"
         return work, finish

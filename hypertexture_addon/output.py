@@ -11,22 +11,48 @@ import bpy
 import numpy as np
 
 from ..core.image import write_png
+from ..core.vdb import write as vdb_write
 
 
-def check_writable(path, what):
-    """An absolute output path whose folder exists and is writable, or a clear ValueError."""
-    full = bpy.path.abspath(path)
+def output_path(path, what):
+    """The absolute path of an output, as Blender resolves its own: "//" and other relative
+    paths are relative to the .blend file's folder, or to Blender's temporary folder while
+    the file is unsaved; never to the process's working directory."""
     if not path:
         raise ValueError(f"{what}: no path set")
-    if full.startswith("//"):
-        raise ValueError(f"{what} '{path}' is relative to the .blend file, which is not saved yet: "
-                         f"save the file or give an absolute path")
-    folder = os.path.dirname(os.path.abspath(full)) or "."
-    if not os.path.isdir(folder):
-        raise ValueError(f"{what}: folder '{folder}' does not exist")
-    if not os.access(folder, os.W_OK):
+    if path.startswith("//") or not os.path.isabs(path):
+        base = os.path.dirname(bpy.data.filepath) if bpy.data.filepath else bpy.app.tempdir
+        path = os.path.join(base, path[2:] if path.startswith("//") else path)
+    return os.path.normpath(path)
+
+
+def make_folder(path, what, made):
+    """Create ``path``'s folder if it is missing, as Blender's renders do; the folders made
+    are appended to ``made`` (deepest first) so a failed run can take them back
+    (``remove_folders``). A clear ValueError where it cannot be written."""
+    folder = os.path.dirname(path)
+    missing = []
+    while folder and not os.path.isdir(folder):
+        missing.append(folder)
+        folder = os.path.dirname(folder)
+    if not os.access(folder or ".", os.W_OK):
         raise ValueError(f"{what}: folder '{folder}' is not writable")
-    return os.path.abspath(full)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{what}: cannot create folder '{os.path.dirname(path)}': {e.strerror}") from None
+    made.extend(missing)
+    return path
+
+
+def remove_folders(made):
+    """Remove the folders ``make_folder`` made that are still empty (deepest first)."""
+    for folder in made:
+        try:
+            os.rmdir(folder)
+        except OSError:
+            pass
+    made.clear()
 
 
 def temp_path(final):
@@ -88,53 +114,40 @@ def openvdb():
     return vdb
 
 
-def write_vdb(path, density, colour):
-    """Grids "density" (float) and "color" (vec3) in world space, written to ``path`` as is.
-
-    Callers write to a ``temp_path`` and rename once everything is done (see ``ops``).
-    """
-    vdb = openvdb()
-    h = [float(x) for x in density.spacing[::-1]]  # x, y, z
-    if not (abs(h[0] - h[1]) < 1e-9 * h[0] and abs(h[0] - h[2]) < 1e-9 * h[0]):
-        raise ValueError(f"VDB output needs cubic voxels, got spacing {h} (x, y, z): resample the volume")
-    origin = [float(x) for x in density.origin[::-1]]
-
-    def placed(grid, name):
-        tr = vdb.createLinearTransform(voxelSize=h[0])
-        tr.postTranslate(origin)  # voxel (0, 0, 0)'s centre
-        grid.transform = tr
-        grid.name = name
-        return grid
-
-    d = vdb.FloatGrid()
-    d.copyFromArray(np.ascontiguousarray(density.values.transpose(2, 1, 0), dtype=np.float32))
-    d = placed(d, "density")
-    d.gridClass = vdb.GridClass.FOG_VOLUME
-    c = vdb.Vec3SGrid()
-    c.copyFromArray(np.ascontiguousarray(colour.transpose(2, 1, 0, 3), dtype=np.float32))
-    c = placed(c, "color")
-    vdb.write(path, grids=[d, c])
+def write_vdb(path, bg, parts):
+    """Core's bake slabs as sparse grids in ``path`` (``core.vdb.write``), written as is:
+    callers write to a ``temp_path`` and rename once all is done."""
+    return vdb_write(openvdb(), path, bg, parts)
 
 
-def stage_vdb(final, density, colour):
-    """Write the VDB to a temporary file beside ``final`` and return its path (removed
-    again if writing fails); the caller renames it once the whole run has succeeded."""
+def stage_vdb(final, bg, parts):
+    """Write the VDB to a temporary file beside ``final``: (its path, active voxels per grid);
+    it is removed again if writing fails or is cancelled, and the caller renames it once
+    the whole run has succeeded."""
     tmp = temp_path(final)
     try:
-        write_vdb(tmp, density, colour)
+        active = write_vdb(tmp, bg, parts)
     except BaseException:
         os.remove(tmp)
         raise
-    return tmp
+    return tmp, active
 
 
-def volume_material(emissive):
-    """A Principled Volume reading the "density" and "color" grids."""
-    name = "Hypertexture Volume (emissive)" if emissive else "Hypertexture Volume"
+MATERIAL_VERSION = 2  # 2: emission from the "emission" grid (1 emitted the colour grid)
+
+
+def volume_material(glows):
+    """A Principled Volume reading the baked grids: extinction from "density" (per world
+    unit), and either the light itself from "emission" (``glows``: fire, or baked
+    lighting; strength 1, no scattering) or the albedo from "color" for Cycles' lamps to
+    light. "temperature" (fire) is the node's default Temperature Attribute, for an
+    artist who raises Blackbody Intensity."""
+    name = "Hypertexture Volume (emissive)" if glows else "Hypertexture Volume"
     mat = bpy.data.materials.get(name)
-    if mat is not None:
+    if mat is not None and mat.get("hypertexture_grids") == MATERIAL_VERSION:
         return mat
-    mat = bpy.data.materials.new(name)
+    mat = mat or bpy.data.materials.new(name)  # one made by an earlier version is rewired
+    mat["hypertexture_grids"] = MATERIAL_VERSION
     if bpy.app.version < (5, 0):
         mat.use_nodes = True
     nt = mat.node_tree
@@ -143,22 +156,27 @@ def volume_material(emissive):
     out = nt.nodes.new("ShaderNodeOutputMaterial")
     pv = nt.nodes.new("ShaderNodeVolumePrincipled")
     attr = nt.nodes.new("ShaderNodeAttribute")
-    attr.attribute_name = "color"
     pv.inputs["Density"].default_value = 1.0  # the grid holds extinction per world unit
     pv.inputs["Density Attribute"].default_value = "density"
-    nt.links.new(attr.outputs["Color"], pv.inputs["Color"])
-    if emissive:
+    if glows:
+        # Cycles emits Emission Strength x Emission Color wherever the volume is, without a
+        # density factor: the grid holds colour x extinction, the marcher's emission.
+        attr.attribute_name = "emission"
         nt.links.new(attr.outputs["Color"], pv.inputs["Emission Color"])
         pv.inputs["Emission Strength"].default_value = 1.0
-        pv.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+        pv.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)  # absorbs, scatters nothing
+    else:
+        attr.attribute_name = "color"
+        nt.links.new(attr.outputs["Color"], pv.inputs["Color"])
     nt.links.new(pv.outputs["Volume"], out.inputs["Volume"])
     return mat
 
 
-def volume_object(context, name, path, emissive, sequence=None):
+def volume_object(context, name, path, glows, sequence=None):
     """Make or update the Volume object ``name`` reading ``path`` (or a numbered sequence)."""
     vol = bpy.data.volumes.get(name) or bpy.data.volumes.new(name)
     vol.filepath = path
+    vol.render.space = "WORLD"  # density per world unit, whatever the object's scale
     if sequence is not None:
         start, count = sequence
         vol.is_sequence = True
@@ -168,7 +186,7 @@ def volume_object(context, name, path, emissive, sequence=None):
         vol.sequence_mode = "EXTEND"  # hold the first and last frames outside the range
     else:
         vol.is_sequence = False
-    mat = volume_material(emissive)
+    mat = volume_material(glows)
     if len(vol.materials) == 0:
         vol.materials.append(mat)
     else:

@@ -45,8 +45,10 @@ def draw_settings(layout, ht):
             box.prop(ht, "raw_shape")
             box.prop(ht, "raw_dtype")
             box.prop(ht, "raw_spacing")
-    box.prop(ht, "use_voxel_size")
-    box.prop(ht, "voxel_size" if ht.use_voxel_size else "resolution")
+        box.prop(ht, "volume_own_voxels")
+    if ht.source != "VOLUME" or not ht.volume_own_voxels:
+        box.prop(ht, "use_voxel_size")
+        box.prop(ht, "voxel_size" if ht.use_voxel_size else "resolution")
     box.prop(ht, "texture_unit")
     box.prop(ht, "auto_radii")
     if not ht.auto_radii:
@@ -89,6 +91,10 @@ def draw_settings(layout, ht):
     box.prop(ht, "output_path")
     box.operator("hypertexture.render_image", icon="RENDER_STILL")
     box.prop(ht, "vdb_path")
+    row = box.row(align=True)
+    row.prop(ht, "bake_voxel_size")
+    row.prop(ht, "bake_detail")
+    box.prop(ht, "bake_lighting")
     box.operator("hypertexture.bake_volume", icon="VOLUME_DATA")
     box.prop(ht, "animation_output")
     box.operator("hypertexture.render_animation", icon="RENDER_ANIMATION")

@@ -12,6 +12,8 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
 from ..core import presets as _presets
 from ..core.operations import OPS
 from ..core.scene import DEFAULT
+from ..core.fields import FIELD_RESOLUTION
+from ..core.schema import BAKE_PARAMS
 from ..core.texture import TEXTURE_PARAMS
 
 PRESET_ITEMS = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
@@ -60,7 +62,10 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     raw_dtype: EnumProperty(name="Raw Type", default="uint8", items=[
         (t, t, f"Raw voxels stored as {t}") for t in ("uint8", "int8", "uint16", "int16", "float32")])
     raw_spacing: FloatVectorProperty(name="Raw Spacing (z, y, x)", size=3, min=1e-6, default=(1.0, 1.0, 1.0))
-    resolution: IntProperty(name="Resolution", default=DEFAULT["field"]["resolution"], min=8, max=1024,
+    volume_own_voxels: BoolProperty(name="Scan's Own Voxels", default=True,
+                                    description="Build the field on the scan's voxels; off: resample it to the "
+                                                "resolution or voxel size below (cubic voxels)")
+    resolution: IntProperty(name="Resolution", default=FIELD_RESOLUTION, min=8, max=1024,
                             description="Voxels along the longest side of the field (object and soft region)")
     use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
     voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
@@ -116,7 +121,23 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     image_name: StringProperty(name="Image", default="Hypertexture")
     output_path: StringProperty(name="Output File", subtype="FILE_PATH", default="",
                                 description="Also write the image here (.png or .exr); empty: image datablock only")
-    vdb_path: StringProperty(name="VDB File", subtype="FILE_PATH", default="//hypertexture.vdb")
+    vdb_path: StringProperty(name="VDB File", subtype="FILE_PATH", default="//hypertexture.vdb",
+                             description="Where the baked volume goes; relative paths are relative to the .blend "
+                                         "file (or to the temporary folder while it is unsaved)")
+    bake_voxel_size: FloatProperty(
+        name="Bake Voxel Size", default=BAKE_PARAMS["voxel_size"].default, min=0.0, subtype="DISTANCE",
+        description="Voxel size of the baked volume; 0: from the texture (its finest length: fur strands, "
+                    "the top noise octave) and the field's voxels")
+    bake_lighting: EnumProperty(name="Bake Lighting", default=BAKE_PARAMS["lighting"].default.upper(), items=[
+        ("BAKED", "Baked", "Lit textures emit the add-on's own shading (the volume looks as the image does; "
+                           "it still absorbs and shadows, but lamps do not light it)"),
+        ("SCENE", "Scene Lamps", "Lit textures hold their albedo only and Cycles' lamps light them, as fog: "
+                                 "physically lit, darker than the add-on's surface-like shading"),
+    ])
+    bake_detail: FloatProperty(
+        name="Bake Detail", default=BAKE_PARAMS["detail"].default, min=BAKE_PARAMS["detail"].lo,
+        max=BAKE_PARAMS["detail"].hi, description="Voxels per finest length when the voxel size is 0 "
+                                                   "(2: twice as fine, 8 times the voxels)")
     animation_output: EnumProperty(name="Animation Output", default="IMAGES", items=[
         ("IMAGES", "Images", "Numbered images at the scene's output path (####)"),
         ("VOLUMES", "Volumes", "A numbered VDB sequence next to the VDB file, and a Volume object playing it"),

@@ -122,6 +122,29 @@ def test_mesh_clip_matches_the_same_box_given_analytically(tmp_path):
     assert np.abs(a - b).max() < 0.05  # the mesh field is exact at voxels, trilinear between
 
 
+def test_a_mesh_clip_covers_an_anisotropic_scan_as_the_same_box_does(tmp_path):
+    """On a 2:1:1 scan the clip mesh's field covers the whole world box (it once took the
+    scan's shape at the finest spacing and stopped half-way up, weight 0 beyond)."""
+    h = np.array([2.0, 1.0, 1.0])  # z, y, x
+    n = np.ceil(40 / h).astype(int)
+    z, y, x = np.indices(n) * h[:, None, None, None]
+    ball = np.sqrt((x - 20) ** 2 + (y - 20) ** 2 + (z - 20) ** 2) <= 12
+    ball.astype(np.uint8).tofile(tmp_path / "b.raw")
+    src = {"type": "volume", "path": str(tmp_path / "b.raw"), "threshold": 0.5,
+           "raw": {"shape": n.tolist(), "dtype": "uint8", "spacing": h.tolist()}}
+    lo, hi = np.array([4.0, 4.0, 14.0]), np.array([36.0, 36.0, 36.0])  # the ball's upper part
+    v, f = box_mesh(hi - lo, (lo + hi) / 2)
+    box = {"type": "box", "min": lo.tolist(), "max": hi.tolist()}
+    mesh = {"type": "mesh", "vertices": v, "faces": f}
+    scene = {"image": {"width": 40, "height": 40, "background": None}, "march": {"jitter": False}, "source": src,
+             "texture": {"chain": []}, "unit": 10.0}
+    a, _ = render({**scene, "layers": [{"texture": {"preset": "noise"}, "clip": box, "blend": 2.0}]})
+    b, _ = render({**scene, "layers": [{"texture": {"preset": "noise"}, "clip": mesh, "blend": 2.0}]})
+    bare, _ = render(scene)
+    assert np.abs(a - bare).mean() > 0.02  # the layer shows
+    assert np.abs(a - b).mean() < 0.005
+
+
 def test_clip_field_on_another_grid_is_resampled_or_refused(tmp_path):
     s = validate(TINY)
     assert s["layers_resolved"] == []

@@ -119,3 +119,30 @@ def test_fur_strands_do_not_depend_on_the_fields_voxel_size():
         assert m["met"], (res, m)
         outlines.append(m["outline"])
     assert abs(outlines[0] - outlines[1]) < 0.25 * outlines[1]
+
+
+def test_a_volume_keeps_its_voxels_unless_the_field_asks_for_others(tmp_path):
+    """Field resolution and voxel size resample a scan to cubic voxels (an anisotropic one
+    included); without them the scan's own voxels serve."""
+    from core.fields import build_field
+    from core.schema import validate
+    h = np.array([2.0, 1.0, 1.0])  # z, y, x
+    n = np.ceil(32 / h).astype(int)
+    z, y, x = np.indices(n) * h[:, None, None, None]
+    ball = np.sqrt((x - 16) ** 2 + (y - 16) ** 2 + (z - 16) ** 2) <= 9
+    ball.astype(np.uint8).tofile(tmp_path / "b.raw")
+    src = {"type": "volume", "path": str(tmp_path / "b.raw"), "threshold": 0.5,
+           "raw": {"shape": n.tolist(), "dtype": "uint8", "spacing": h.tolist()}}
+    own = build_field(validate({"source": src, "texture": {"preset": "noise"}}))
+    assert np.allclose(own.grid.spacing, h)
+    for field, voxel in (({"voxel_size": 0.5}, 0.5), ({"resolution": 40}, 31 / 40)):
+        f = build_field(validate({"source": src, "texture": {"preset": "noise"}, "field": field}))
+        assert np.allclose(f.grid.spacing, voxel)
+        # The resampled ball's field: the distance to a sphere of radius 9, to about a voxel.
+        p = f.grid.index_to_world(np.indices(f.grid.shape).reshape(3, -1).T)
+        d = f.grid.values.ravel()
+        r = np.linalg.norm(p - 16, axis=1) - 9
+        near = (np.abs(r) < 2) & (np.abs(d) < np.abs(d).max())  # within the exact band
+        assert near.sum() > 500
+        # Surface voxels of a thresholded ball: a voxel, plus the scan's own 2-unit steps in z.
+        assert np.abs(d[near] - r[near]).max() < voxel + 1.0

@@ -250,3 +250,86 @@ def test_sign_propagation_takes_the_city_block_nearest_seed():
     d = np.abs(np.indices(seeded.shape).reshape(3, -1).T[:, None, :] - seeds[None]).sum(axis=2)
     key = 2 * d + inside[tuple(seeds.T)][None]  # nearest first; ties go outside (bit 0)
     np.testing.assert_array_equal(got.ravel(), (key.min(axis=1) & 1).astype(bool))
+
+
+def _l_prism():
+    """An L-shaped prism (a sharp solid with a concave edge): 12 vertices, 20 triangles."""
+    ring = np.array([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)], dtype=np.float64)
+    v = np.concatenate([np.c_[ring, np.zeros(6)], np.c_[ring, np.ones(6)]])
+    caps = [(0, 2, 1), (0, 3, 2), (0, 5, 3), (3, 5, 4)]  # the L as four triangles, facing down
+    f = caps + [(a + 6, c + 6, b + 6) for a, b, c in caps]
+    for i in range(6):
+        j = (i + 1) % 6
+        f += [(i, j, j + 6), (i, j + 6, i + 6)]
+    return v, np.array(f)
+
+
+def _unwelded(v, f):
+    """Every triangle with its own three vertices, as CAD tools write STL."""
+    return v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
+
+
+def _wrong_signs(v, f, h, band):
+    g = mesh_distance_field(v, f, h, band)
+    p = world_points(g)
+    d = g.values.ravel()
+    w = winding_number(Triangles(v, f), p, exact_below=10**9)
+    sure = (np.abs(np.abs(w) - 0.5) > 0.1) & (np.abs(d) > 1e-9)
+    return int(np.count_nonzero((d[sure] < 0) != (np.abs(w[sure]) > 0.5))), int(sure.sum())
+
+
+@pytest.mark.parametrize("solid", ["box", "l_prism", "tetrahedron"])
+def test_sign_does_not_depend_on_how_vertices_are_shared(solid):
+    """Unwelded sharp solids (the L-prism gave 1.1 % wrong signs when edges were keyed by
+    index) against the exact winding number, on every voxel of the grid."""
+    if solid == "box":
+        v, f = box_mesh((1.0, 0.7, 0.5))
+    elif solid == "l_prism":
+        v, f = _l_prism()
+    else:
+        v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64)
+        f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    assert _wrong_signs(v, f, 0.05, 0.3)[0] == 0
+    bad, total = _wrong_signs(*_unwelded(v, f), 0.05, 0.3)
+    assert total > 1000 and bad == 0
+
+
+def test_weld_tolerance_merges_vertices_that_nearly_coincide():
+    from core.mesh import snap, weld
+    v, f = _unwelded(*_l_prism())
+    jitter = v + np.random.default_rng(0).uniform(-1e-7, 1e-7, v.shape)
+    assert len(np.unique(weld(jitter, f))) == len(v)  # exact: nothing merges
+    snapped = snap(jitter, 1e-4)
+    assert len(np.unique(weld(snapped, f))) == 12 and np.abs(snapped - v).max() < 2e-7
+    g = mesh_distance_field(jitter, f, 0.05, 0.3, weld_tolerance=1e-4)
+    w = winding_number(Triangles(jitter, f), world_points(g), exact_below=10**9)
+    d = g.values.ravel()
+    sure = (np.abs(np.abs(w) - 0.5) > 0.1) & (np.abs(d) > 1e-6)  # voxels on a face: either sign
+    assert np.all((d[sure] < 0) == (np.abs(w[sure]) > 0.5))
+    assert _wrong_signs(jitter, f, 0.05, 0.3)[0] > 100  # without the tolerance the soup fails
+
+
+def _write_binary_stl(path, v, f):
+    tri = v[f].astype(np.float32)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).astype(np.float32)
+    rec = np.zeros(len(f), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    rec["n"], rec["v"] = n, tri
+    with open(path, "wb") as fh:
+        fh.write(b"\0" * 80 + np.uint32(len(f)).tobytes() + rec.tobytes())
+
+
+@pytest.mark.parametrize("name", ["dodecahedron.off", "suzanne.obj", "spot.obj", "chess_pawn.obj",
+                                  "utah_teapot.obj"])
+def test_shared_meshes_round_tripped_through_stl_keep_their_fields(tmp_path, name):
+    """Written as binary STL (float32, every triangle its own vertices) and read back, each
+    shared mesh gives the field of the same float32 mesh with shared vertices, signs and
+    all (before welding, the pawn and Suzanne lost signs near sharp edges)."""
+    v, f = read_mesh(dataset("meshes", name))
+    _write_binary_stl(tmp_path / "m.stl", v, f)
+    sv, sf = read_mesh(tmp_path / "m.stl")
+    assert len(sv) == 3 * len(sf)  # unwelded, as CAD tools write it
+    h = float((sv.max(axis=0) - sv.min(axis=0)).max()) / 40
+    shared = mesh_distance_field(v.astype(np.float32).astype(np.float64), f, h, 3 * h)
+    soup = mesh_distance_field(sv, sf, h, 3 * h)
+    assert np.array_equal(np.sign(shared.values), np.sign(soup.values))
+    np.testing.assert_allclose(np.abs(soup.values), np.abs(shared.values), atol=1e-5 * h)

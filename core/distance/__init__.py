@@ -52,7 +52,8 @@ def unsigned_distance(surface, spacing=(1, 1, 1), method="exact", band=None):
     return d
 
 
-def distance_field(volume, threshold=None, method="exact", spacing=(1, 1, 1), signed=True, band=None):
+def distance_field(volume, threshold=None, method="exact", spacing=(1, 1, 1), signed=True, band=None,
+                   progress=None):
     """Signed distance field of a voxel volume (Satherley & Jones 2002, eqs. 7-10).
 
     Parameters
@@ -74,6 +75,7 @@ def distance_field(volume, threshold=None, method="exact", spacing=(1, 1, 1), si
     band : float or None
         World distance up to which values must be exact; beyond it the exact method
         returns +-band (a lower bound of the magnitude, right sign) and is much faster.
+    progress : optional ``progress(fraction)``, called between stages; it may raise to cancel.
 
     Returns
     -------
@@ -89,9 +91,13 @@ def distance_field(volume, threshold=None, method="exact", spacing=(1, 1, 1), si
             raise ValueError("spacing comes from the Grid; leave the spacing argument at its default")
         spacing = grid.spacing
         volume = grid.values
+    tick = progress if progress is not None else (lambda x: None)
     mask = segment(volume, threshold)
+    tick(0.1)
     surf = surface_voxels(np.ascontiguousarray(mask))
+    tick(0.3)
     d = unsigned_distance(surf, spacing, method, band)
+    tick(0.9)
     if signed:
         inside = mask & ~surf
         np.negative(d, out=d, where=inside)

@@ -162,16 +162,20 @@ def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne,
     vol = ob.data
     assert vol.grids.load()
     grids = {g.name: (g.data_type, g.channels) for g in vol.grids}
-    assert grids == {"density": ("FLOAT", 1), "color": ("VECTOR_FLOAT", 3)}
+    assert grids == {"density": ("FLOAT", 1), "color": ("VECTOR_FLOAT", 3), "emission": ("VECTOR_FLOAT", 3),
+                     "temperature": ("FLOAT", 1)}  # the default preset is fire
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
-    density, colour, info = fresh.core.scene.bake(scene)
-    assert info["evaluated"] < info["voxels"]  # empty space is not evaluated
+    bg, baked, info = fresh.core.scene.bake(scene)
+    assert 0 < info["active"] < info["voxels"]  # sparse
     vdb = fresh.hypertexture_addon.output.openvdb()
-    back = vdb.read(str(tmp_path / "suzanne.vdb"), "density")
-    assert tuple(back.evalActiveVoxelDim()) <= density.values.shape[::-1]  # sizes: within the field grid
-    arr = np.zeros(density.values.shape[::-1], np.float32)
-    back.copyToArray(arr)
-    np.testing.assert_allclose(arr, density.values.transpose(2, 1, 0), rtol=1e-6)
+    for name in grids:
+        back = vdb.read(str(tmp_path / "suzanne.vdb"), name)
+        assert back.activeVoxelCount() == np.count_nonzero(baked[name].reshape(baked[name].shape[:3] + (-1,)).any(axis=3))
+        arr = np.zeros(baked[name].shape[2::-1] + baked[name].shape[3:], np.float32)
+        back.copyToArray(arr)
+        axes = (2, 1, 0, 3) if arr.ndim == 4 else (2, 1, 0)
+        np.testing.assert_allclose(arr, baked[name].transpose(axes), rtol=1e-6)
+        np.testing.assert_allclose(back.transform.indexToWorld((1, 2, 3)), np.asarray(bg.origin) + bg.voxel * np.array([1, 2, 3]))
     assert ob.data.materials[0].name.startswith("Hypertexture Volume")
     # A tiny Cycles render of the baked volume is not empty.
     sc = bpy.context.scene
@@ -370,9 +374,60 @@ def test_radii_out_of_order(suzanne):
 
 def test_unwritable_output_path_writes_nothing(suzanne, tmp_path):
     ht = bpy.context.scene.hypertexture
-    ht.output_path = str(tmp_path / "missing" / "x.png")
-    assert "does not exist" in _error(bpy.ops.hypertexture.render_image)
+    (tmp_path / "a_file").write_text("")
+    ht.output_path = str(tmp_path / "a_file" / "x.png")  # a folder that cannot be made
+    assert "cannot create folder" in _error(bpy.ops.hypertexture.render_image)
     assert "Hypertexture" not in bpy.data.images
+
+
+def test_missing_output_folders_are_made_as_blender_does_and_taken_back_on_cancel(suzanne, fresh, tmp_path,
+                                                                                  monkeypatch):
+    sc = bpy.context.scene
+    sc.frame_start, sc.frame_end = 1, 1
+    sc.render.image_settings.file_format = "PNG"
+    sc.render.filepath = str(tmp_path / "shots" / "take1" / "f_####")
+    assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
+    assert (tmp_path / "shots" / "take1" / "f_0001.png").exists()
+    sc.render.filepath = str(tmp_path / "other" / "take2" / "f_####")
+    ops = fresh.hypertexture_addon.ops
+    original = ops._Job.progress
+
+    def press_esc(self, fraction, label=None):
+        self.cancel = True
+        return original(self, fraction, label)
+    monkeypatch.setattr(ops._Job, "progress", press_esc)
+    assert bpy.ops.hypertexture.render_animation() == {"CANCELLED"}
+    assert not (tmp_path / "other").exists()  # the folders it made are gone again
+
+
+def test_default_vdb_path_of_an_unsaved_file_is_in_the_temporary_folder(suzanne, fresh, tmp_path, monkeypatch):
+    need_openvdb(fresh)
+    assert bpy.data.filepath == ""
+    monkeypatch.chdir(tmp_path)
+    ht = bpy.context.scene.hypertexture
+    ht.resolution = 24
+    assert ht.vdb_path == "//hypertexture.vdb"
+    assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+    expect = os.path.join(bpy.app.tempdir, "hypertexture.vdb")
+    assert os.path.exists(expect) and not os.path.exists(tmp_path / "hypertexture.vdb")
+    assert os.path.normpath(bpy.data.objects["Hypertexture Volume"].data.filepath) == os.path.normpath(expect)
+    os.remove(expect)
+
+
+def test_esc_during_the_field_build_stops_it(suzanne, fresh, monkeypatch):
+    ops = fresh.hypertexture_addon.ops
+    original = ops._Job.progress
+    seen = []
+
+    def esc_in_build(self, fraction, label=None):
+        seen.append(fraction)
+        if 0 < fraction < fresh.core.render.FIELD_SHARE:
+            self.cancel = True
+        return original(self, fraction, label)
+    monkeypatch.setattr(ops._Job, "progress", esc_in_build)
+    assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
+    assert max(seen) < fresh.core.render.FIELD_SHARE  # it stopped within the build
+    assert not any(k[0] == "field" for k in fresh.hypertexture_addon.bridge.CACHE._items)
 
 
 def test_cancel_leaves_scene_and_files_as_they_were(suzanne, fresh, tmp_path, monkeypatch):
@@ -499,6 +554,14 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     ht.raw_spacing = (0.1, 0.1, 0.1)
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     np.testing.assert_allclose(image_array(bpy.data.images["Hypertexture"]), a, atol=1e-6)
+    # The scan's own voxels unless asked: then the resolution resamples it, as in core.
+    assert fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["field"] == {}
+    ht.volume_own_voxels = False
+    ht.resolution = 12
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    assert scene["field"] == {"resolution": 12}
+    field = core.scene.build_field(core.scene.validate(scene))
+    assert np.allclose(field.grid.spacing, 2.3 / 12)
 
 
 def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkeypatch):

@@ -1,0 +1,343 @@
+"""Baking a scene's hypertexture into voxel grids for a volume renderer (OpenVDB, Cycles).
+
+The grids follow Blender's names for Volume objects (all float32, world space):
+
+* ``density``: extinction per world unit, sigma * D, so a volume shader of density 1 gives
+  the optical depth ``core.render.render`` marches;
+* ``color``: the colour the marcher composites: the ramp colour of an emissive texture;
+  for a lit one its shaded colour (``bake.lighting`` "baked", the default) or its unlit
+  albedo ("scene": the volume renderer's lamps light it);
+* ``emission`` (emissive textures, and lit ones with baked lighting): emitted light per
+  world unit, colour times extinction. Over a segment of length t a renderer integrates
+  E (1 - e^(-sigma t)) / sigma, which is then exactly the marcher's colour times
+  alpha = 1 - e^(-sigma t). (Cycles' Principled Volume does not multiply emission by
+  density, so it must read this grid, not ``color``.) Baked lighting exists because core
+  shades density like a surface (Lambert on -grad D) while a renderer's fog scatters
+  isotropically, several times darker: the "scene" bake is physically lit, not a copy.
+* ``temperature`` (emissive textures): the flame's density D in [0, 1] (the ramp's input),
+  for a Blackbody shader: the Principled Volume's Temperature times it is the temperature.
+
+The bake has its own cubic voxels over the box where the textures can make D non-zero
+(``Field.room``), so anisotropic scans bake like any other source. Their size is the
+finest of the field's voxel, half the soft region's width and the texture's own lengths
+(``core.texture.finest_length``: half the top octave's wavelength, a quarter for
+turbulence, a fur strand's radius), unless the scene's ``bake.voxel_size`` sets it. It is
+evaluated in slabs of ``LEAF`` planes, and only where the empty-space skipping bound allows
+density and light can reach: deeper inside than an optical depth of ``HIDDEN_DEPTH`` the
+texture is not evaluated but filled with its full density and no colour (``hidden_below``).
+The memory a sparse grid would take is checked before anything is allocated.
+"""
+from __future__ import annotations
+
+import os
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fields import world_textures
+from .params import check
+from .render import later, medium
+from .schema import validate
+from .texture import LIGHT_PARAMS, finest_length, is_emissive, keeps_solid, move_bound
+
+LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
+CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1}
+HIDDEN_DEPTH = 12.0  # optical depth beyond which nothing is seen or lit: e^-12 = 6e-6
+FAINT = 1e-6  # a voxel of less optical depth across is left empty (fur's Gaussians never reach 0)
+
+
+@dataclass(frozen=True)
+class BakeGrid:
+    """Where the baked voxels lie: ``shape`` (nz, ny, nx), cubic ``voxel`` size, and the
+    world position (x, y, z) of voxel (0, 0, 0)'s centre."""
+    shape: tuple
+    voxel: float
+    origin: tuple
+
+    def points(self, k0, k1):
+        """World (x, y, z) centres of the voxels in planes k0 <= z index < k1, z-major."""
+        nz, ny, nx = self.shape
+        z, y, x = np.meshgrid(np.arange(k0, k1), np.arange(ny), np.arange(nx), indexing="ij")
+        return np.stack([x, y, z], axis=-1).reshape(-1, 3) * self.voxel + np.asarray(self.origin)
+
+    @property
+    def voxels(self):
+        return int(np.prod(self.shape))
+
+
+def available_memory():
+    """Bytes of memory available to this process now (Linux's MemAvailable, else free pages)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 4 << 30  # unknown (Windows): assume a modest machine
+
+
+def bake_voxel(md, settings):
+    """The bake's voxel size: the scene's ``bake.voxel_size``, else the finest of the field's
+    voxel (the object's shape as the scene resolves it), half the soft region's width and
+    the textures' finest lengths, divided by ``bake.detail``."""
+    if settings["voxel_size"] > 0:
+        return float(settings["voxel_size"])
+    texs = world_textures(md.s, md.field.unit)
+    finest = min([finest_length(t) for t in texs]
+                 + [0.5 * (md.r_outer - md.r_inner), float(md.field.grid.spacing.min())])
+    return finest / settings["detail"]
+
+
+def layout(md, settings):
+    """The ``BakeGrid`` of a medium: cubic voxels over its room, within its field's grid."""
+    h = bake_voxel(md, settings)
+    glo, ghi = md.field.grid.bounds()
+    lo = np.maximum(np.asarray(md.field.room[0], dtype=np.float64), glo)
+    hi = np.minimum(np.asarray(md.field.room[1], dtype=np.float64), ghi)
+    n = np.maximum(np.ceil((hi - lo) / h).astype(np.int64) + 1, 1)  # (x, y, z)
+    if float(np.prod(n.astype(np.float64))) > 2.0 ** 40:
+        raise ValueError(f"bake.voxel_size {h:.4g} gives {n[0]} x {n[1]} x {n[2]} voxels: set a larger "
+                         f"bake.voxel_size (the box is {np.round(hi - lo, 4).tolist()} world units)")
+    centre = 0.5 * (lo + hi)
+    origin = centre - 0.5 * (n - 1) * h  # centred on the room, so the box is covered evenly
+    return BakeGrid(tuple(int(x) for x in n[::-1]), float(h), tuple(float(x) for x in origin))
+
+
+def channels(emissive, glows=None):
+    """The grids a bake writes: ``emissive`` (fire) adds emission and temperature; a lit
+    texture with baked lighting (``glows``) adds emission."""
+    glows = emissive if glows is None else glows
+    return ["density", "color"] + (["emission"] if glows else []) + (["temperature"] if emissive else [])
+
+
+def hidden_below(md):
+    """(d*, sigma): a voxel whose field value is at most d* lies deeper than ``HIDDEN_DEPTH``.
+
+    Every step keeps D = 1 (``keeps_solid``) and the position steps move a lookup by at most
+    m, so D = 1 wherever d(p) <= r_inner - m, and extinction is at least sigma = the smallest
+    opacity / (r_outer - r_inner). A point with d(p) <= r_inner - m - HIDDEN_DEPTH / sigma then
+    has full density all round it for an optical depth of HIDDEN_DEPTH: light reaching it has
+    been dimmed by e^-12. The trilinear field is within a cell diagonal above the distance
+    (a lower bound inside, where the field is only that), hence that margin. -inf: none.
+    """
+    texs = world_textures(md.s, md.field.unit)
+    sigma = min(t["opacity"] for t in texs) / (md.r_outer - md.r_inner)
+    if not (sigma > 0 and all(keeps_solid(t) for t in texs)):
+        return -np.inf, 0.0
+    move = max(move_bound(t) for t in texs)
+    diag = float(np.linalg.norm(md.field.grid.spacing))
+    return md.r_inner - move - HIDDEN_DEPTH / sigma - diag, md.sigma
+
+
+def live_leaves(md, bg):
+    """Leaves (LEAF^3 voxel blocks) that may hold density other than the hidden core's.
+
+    A leaf is empty when the skip bound at its centre exceeds its half diagonal (the bound
+    is a distance, so 1-Lipschitz), and hidden whole (stored as one tile) when the field
+    there lies that far, times sqrt 3 (the trilinear field's slope bound), below ``hidden_below``.
+    """
+    nl = [-(-s // LEAF) for s in bg.shape]
+    c = np.stack(np.meshgrid(*[np.arange(k) for k in nl], indexing="ij"), axis=-1).reshape(-1, 3)
+    centres = (c[:, ::-1] * LEAF + 0.5 * (LEAF - 1)) * bg.voxel + np.asarray(bg.origin)
+    half = 0.5 * np.sqrt(3.0) * LEAF * bg.voxel
+    live = md.skip(centres) <= half
+    deep, _ = hidden_below(md)
+    live &= ~(md.field.grid.sample(centres) <= deep - np.sqrt(3.0) * half)
+    return int(np.count_nonzero(live)), int(np.prod(nl))
+
+
+def check_memory(md, bg, names, settings, dense=False):
+    """Refuse, before allocating, a bake of grids ``names`` that would not fit: a sparse
+    grid stores every leaf that holds density whole; a dense one (``dense``) every voxel."""
+    per_voxel = 4 * sum(CHANNELS[c] for c in names)
+    if dense:
+        need = bg.voxels * per_voxel
+    else:
+        live, _ = live_leaves(md, bg)
+        need = live * LEAF ** 3 * per_voxel
+    limit = settings["memory"] * (1 << 30) if settings["memory"] > 0 else 0.75 * available_memory()
+    if need > limit:
+        raise ValueError(f"the bake needs about {need / (1 << 30):.2f} GiB for {bg.shape[2]} x {bg.shape[1]} x "
+                         f"{bg.shape[0]} voxels of {bg.voxel:.4g} but {limit / (1 << 30):.2f} GiB is allowed: "
+                         f"set a larger bake.voxel_size, a lower bake.detail, or bake.memory")
+    return need
+
+
+@dataclass(frozen=True)
+class Bake:
+    """What a scene's bake is: its medium, its voxels, and which grids it writes."""
+    md: object
+    grid: BakeGrid
+    emissive: bool  # the texture emits (fire): emission and temperature grids
+    glows: bool  # the grids' light is emitted (fire, or baked lighting): an emission grid
+    shade: dict | None = None  # baked lighting shaded on the grid: the scene's light
+
+    @property
+    def channels(self):
+        return channels(self.emissive, self.glows)
+
+
+def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=None):
+    """The ``Bake`` of a scene, its memory checked (``check_memory``).
+
+    Its medium is unlit (ambient 1, the field's normals: the albedo) unless a texture
+    emits. Baked lighting of lit textures then shades that albedo as ``render`` does, but
+    with normals -grad D from the baked density on the bake's own (finer) voxels, one
+    evaluation a voxel instead of four (``_shade``). A scene mixing emissive and lit
+    textures (fire over melt) bakes the marcher's own shaded colours instead.
+    """
+    s = validate(scene, frame)
+    texs = [s["texture_resolved"]] + s["layers_resolved"]
+    emissive = is_emissive(texs[0])
+    glows = emissive or s["bake"]["lighting"] == "baked"
+    lit = [not is_emissive(t) for t in texs]
+    mixed = any(lit) and not all(lit)
+    # The albedo (ambient 1, cheap field normals) wherever the grid shades or Blender's lamps
+    # do; the scene's own light (None) for fire alone, or for a mix whose glow is baked.
+    light = {**(s.get("light") or {}), "ambient": 1.0, "normals": "field"} if any(lit) and not (glows and mixed) \
+        else None
+    md = medium(scene, frame, field, cache, light=light, progress=progress)
+    settings = md.s["bake"]
+    shade = check(LIGHT_PARAMS, s.get("light") or {}, "light") if glows and all(lit) else None
+    bk = Bake(md, layout(md, settings), emissive, glows, shade)
+    check_memory(md, bk.grid, bk.channels, settings, dense)
+    return bk
+
+
+def _evaluate(bk, k0, k1, deep, full, chunk):
+    """Planes k0 <= k < k1 of the bake grid, flat: (extinction, rgb, D)."""
+    md, bg = bk.md, bk.grid
+    pts = bg.points(k0, k1)
+    ext, D, rgb = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros((len(pts), 3))
+    live = np.flatnonzero(md.skip(pts) <= 0)
+    if deep > -np.inf:
+        hidden = md.field.grid.sample(pts[live]) <= deep
+        ext[live[hidden]], D[live[hidden]] = full, 1.0
+        live = live[~hidden]
+    for j in range(0, len(live), chunk):
+        sel = live[j:j + chunk]
+        res = md.sample(pts[sel])
+        e = res[2] if len(res) > 2 else md.sigma * res[0]
+        on = e * bg.voxel > FAINT
+        ext[sel], D[sel], rgb[sel] = np.where(on, e, 0.0), np.where(on, res[0], 0.0), np.where(on[:, None], res[1], 0.0)
+    return ext, rgb, D
+
+
+def _field_gradient(grid, p):
+    """Central differences of the trilinear field at world points p (0 where it is NaN)."""
+    e = 0.5 * float(grid.spacing.min())
+    g = np.empty_like(p)
+    for i in range(3):
+        dp = np.zeros(3)
+        dp[i] = e
+        g[:, i] = np.nan_to_num(grid.sample(p + dp) - grid.sample(p - dp)) / (2 * e)
+    return g
+
+
+def _shade(bk, rgb, grad, pts):
+    """Lambert shading of the albedo ``rgb`` at ``pts`` with the normal -``grad`` (the
+    baked density's gradient); where D is flat (a plateau) the field's own gradient stands
+    in, as in ``render``, and where that vanishes too only ambient light is left."""
+    light = bk.shade
+    ldir = np.asarray(light["direction"], dtype=np.float64)
+    ldir = ldir / np.linalg.norm(ldir)
+    g = -grad
+    flat = np.linalg.norm(g, axis=1) <= 1e-12
+    if flat.any():
+        g[flat] = _field_gradient(bk.md.field.grid, pts[flat])
+    nrm = np.linalg.norm(g, axis=1, keepdims=True)
+    n = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)
+    lam = np.clip(n @ ldir, 0.0, 1.0)
+    return rgb * (light["ambient"] + (1 - light["ambient"]) * lam)[:, None]
+
+
+def _slab(bk, k0, deep, full, chunk):
+    """One slab of ``LEAF`` planes from k0: {channel: float32 array (k, ny, nx[, 3])}.
+
+    Shaded on the grid (``Bake.shade``), it is evaluated with a plane more on each side,
+    for central differences of D across its faces.
+    """
+    bg = bk.grid
+    nz, ny, nx = bg.shape
+    k1 = min(k0 + LEAF, nz)
+    a, b = (max(k0 - 1, 0), min(k1 + 1, nz)) if bk.shade is not None else (k0, k1)
+    ext, rgb, D = _evaluate(bk, a, b, deep, full, chunk)
+    core = slice((k0 - a) * ny * nx, (k1 - a) * ny * nx)
+    rgb_c = rgb[core]
+    if bk.shade is not None:
+        block = D.reshape(b - a, ny, nx)
+        grads = [np.gradient(block, bg.voxel, axis=ax) if block.shape[ax] > 1 else np.zeros_like(block)
+                 for ax in (2, 1, 0)]  # d/dx, d/dy, d/dz
+        grad = np.stack(grads, axis=-1).reshape(-1, 3)[core]
+        on = ext[core] > 0
+        rgb_c = rgb_c.copy()
+        rgb_c[on] = _shade(bk, rgb_c[on], grad[on], bg.points(k0, k1)[on])
+    ext, D = ext[core], D[core]
+    out = {"density": ext, "color": rgb_c}
+    if bk.glows:
+        out["emission"] = rgb_c * ext[:, None]
+    if bk.emissive:
+        out["temperature"] = D
+    shape = (k1 - k0, ny, nx)
+    return {c: v.astype(np.float32).reshape(shape + ((3,) if CHANNELS[c] == 3 else ())) for c, v in out.items()}
+
+
+def slabs(bk, progress=None, chunk=1 << 17, workers=None):
+    """Evaluate the bake slab by slab: yields (k0, {channel: float32 array (k, ny, nx[, 3])})
+    in order of k0.
+
+    Voxels the skip bound proves empty stay 0 without evaluating the texture; so do all
+    channels wherever density is 0 or below ``FAINT`` across a voxel (a sparse grid leaves
+    them inactive). Slabs are independent: ``workers`` threads (default: one per core, at
+    most 4) evaluate them at once, as NumPy releases the GIL inside its array operations;
+    at most two slabs per worker are held. ``progress(fraction)`` is called between slabs,
+    here in the caller's thread, and may raise to stop (no more slabs are started).
+    """
+    md, bg = bk.md, bk.grid
+    deep, full = hidden_below(md)
+    starts = list(range(0, bg.shape[0], LEAF))
+    workers = max(1, min(workers or os.cpu_count() or 1, 4, len(starts)))
+    if progress is not None:
+        progress(0.0)
+    todo = deque(starts)
+    with ThreadPoolExecutor(workers) as pool:
+        pending = deque()
+        try:
+            while todo or pending:
+                while todo and len(pending) < 2 * workers:
+                    k0 = todo.popleft()
+                    pending.append((k0, pool.submit(_slab, bk, k0, deep, full, chunk)))
+                k0, fut = pending.popleft()
+                yield k0, fut.result()
+                if progress is not None:
+                    progress(min(k0 + LEAF, bg.shape[0]) / bg.shape[0])
+        finally:
+            for _, fut in pending:
+                fut.cancel()
+
+
+def bake(scene, field=None, frame=None, cache=None, progress=None):
+    """The hypertexture as dense voxel grids: (BakeGrid, {channel: float32 array}, info).
+
+    Arrays are (nz, ny, nx) for ``density`` and ``temperature``, (nz, ny, nx, 3) for
+    ``color`` and ``emission`` (see the module's notes for their units). For large bakes
+    iterate ``slabs`` instead (the add-on writes them into sparse OpenVDB grids).
+    """
+    t0 = time.perf_counter()
+    bk = prepare(scene, frame, field, cache, dense=True, progress=progress)
+    md, bg = bk.md, bk.grid
+    grids = {c: np.zeros(bg.shape + ((3,) if CHANNELS[c] == 3 else ()), np.float32) for c in bk.channels}
+    for k0, part in slabs(bk, later(progress, md.done)):
+        for c, a in part.items():
+            grids[c][k0:k0 + len(a)] = a
+    info = {"field_seconds": md.t_field, "bake_seconds": time.perf_counter() - t0 - md.t_field,
+            "voxels": bg.voxels, "active": int(np.count_nonzero(grids["density"])), "grid": bg.shape,
+            "voxel_size": bg.voxel, "emissive": bk.emissive, "glows": bk.glows}
+    return bg, grids, info

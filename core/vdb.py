@@ -1,0 +1,35 @@
+"""Baked slabs into sparse OpenVDB grids (the file Blender's Volume objects read).
+
+Core does not import OpenVDB: the caller passes the module (Blender's bundled ``openvdb``,
+``hypertexture_addon.output.openvdb``). Grids are named as Blender expects (density, a fog
+volume; color; emission; temperature) and placed in world space with cubic voxels: voxel
+(i, j, k) (x, y, z) is centred at ``BakeGrid.origin + voxel * (i, j, k)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def write(vdb, path, bg, parts):
+    """Write the slabs ``parts`` ((k0, {name: array (k, ny, nx[, 3])}), ``core.bake.slabs``)
+    of the ``BakeGrid`` ``bg`` to ``path``; returns {name: active voxels}.
+
+    Each slab is copied in at z index k0 with tolerance 0 (the default), so only voxels
+    that hold something are active and constant blocks (the hidden core) become tiles.
+    """
+    grids = {}
+    for k0, part in parts:
+        for name, arr in part.items():
+            if name not in grids:
+                grids[name] = vdb.Vec3SGrid() if arr.ndim == 4 else vdb.FloatGrid()
+            axes = (2, 1, 0, 3) if arr.ndim == 4 else (2, 1, 0)  # core's (z, y, x) -> VDB's (x, y, z)
+            grids[name].copyFromArray(np.ascontiguousarray(arr.transpose(axes), dtype=np.float32), (0, 0, k0))
+    for name, g in grids.items():
+        tr = vdb.createLinearTransform(voxelSize=bg.voxel)
+        tr.postTranslate(list(bg.origin))  # voxel (0, 0, 0)'s centre
+        g.transform = tr
+        g.name = name
+        if name == "density":
+            g.gridClass = vdb.GridClass.FOG_VOLUME
+    vdb.write(path, grids=list(grids.values()))
+    return {name: int(g.activeVoxelCount()) for name, g in grids.items()}
