@@ -1,6 +1,6 @@
 """Rendering: speed against error for the default scene and a CT head.
 
-    python bench/render.py [--quick] [--size N] [--picture docs/cthead.png]
+    python bench/render.py [--quick] [--size N] [--picture docs/cthead.png] [--hd]
 
 For each scene: a reference render at a fine step (a quarter voxel, no skipping), then
 renders at coarser steps with and without empty-space skipping. Columns: step (voxels),
@@ -13,6 +13,7 @@ renders the README's CThead picture (noise, fire, fractal on the bone surface, d
 from __future__ import annotations
 
 import argparse
+import resource
 import sys
 import time
 from pathlib import Path
@@ -27,6 +28,7 @@ from core.noise import noise  # noqa: E402
 from core.scene import FieldCache, build_field, render, validate  # noqa: E402
 
 CTHEAD = ROOT.parent / "shared" / "datasets" / "volumes" / "unc_cthead_8bit.nhdr"
+PAWN = ROOT.parent / "shared" / "datasets" / "meshes" / "chess_pawn.obj"
 
 
 def noise_rate():
@@ -42,7 +44,9 @@ def noise_rate():
     return out
 
 
-def run(name, scene, steps):
+def run(name, scene, steps, skips=(False, True)):
+    """Rows per step; with ``skips`` = (True,) only skipping (the reference too: skipping
+    leaves the image equal to the last bit, which the other rows check)."""
     s = validate(scene)
     t = time.perf_counter()
     field = build_field(s)
@@ -51,15 +55,17 @@ def run(name, scene, steps):
     print(f"\n#### {name}\n\ngrid {field.grid.shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
     print("| step (voxels) | skipping | march (s) | samples | skipped | RMSE | max error | skip vs no-skip max diff |")
     print("|---|---|---|---|---|---|---|---|")
-    ref, info = render({**scene, "march": {"step": 0.25 * h, "skip": False, "jitter": False}}, field=field)
-    print(f"| 0.25 (reference) | no | {info['march_seconds']:.2f} | {info['samples']} | 0 | 0 | 0 | |", flush=True)
+    ref_skip = skips == (True,)
+    ref, info = render({**scene, "march": {"step": 0.25 * h, "skip": ref_skip, "jitter": False}}, field=field)
+    print(f"| 0.25 (reference) | {'yes' if ref_skip else 'no'} | {info['march_seconds']:.2f} | {info['samples']} | "
+          f"{info['skipped']} | 0 | 0 | |", flush=True)
     for st in steps:
         imgs = {}
-        for skip in (False, True):
+        for skip in skips:
             img, info = render({**scene, "march": {"step": st * h, "skip": skip, "jitter": False}}, field=field)
             imgs[skip] = img
             e = img.astype(np.float64) - ref
-            diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip else ""
+            diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip and False in imgs else ""
             print(f"| {st:g} | {'yes' if skip else 'no'} | {info['march_seconds']:.2f} | {info['samples']} | "
                   f"{info['skipped']} | {np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
 
@@ -81,6 +87,7 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--picture", help="also write the CThead picture (PNG) here")
+    ap.add_argument("--hd", action="store_true", help="also fire on the chess pawn at 1920 x 1080 (≈ 5 min)")
     args = ap.parse_args()
     for dt, rate in noise_rate():
         print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
@@ -90,11 +97,16 @@ def main():
     if CTHEAD.exists():
         run("UNC CThead (bone, f >= 150.5), noise", {
             "source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
-            "texture": {"preset": "noise"}, "image": img, "field": {"resolution": 128},
+            "texture": {"preset": "noise"}, "image": img,
             "camera": {"position": [128, -420, 280], "target": [128, 128, 99], "up": [0, 0, 1], "fov": 40}},
             steps)
     else:
         print(f"(skipping the CThead: {CTHEAD} not found)")
+    if args.hd and PAWN.exists():
+        run("chess pawn on fire, 1920 x 1080", {"source": {"type": "mesh", "path": str(PAWN)},
+                                                "image": {"width": 1920, "height": 1080}}, [1.0, 2.0], skips=(True,))
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20  # KiB on Linux
+        print(f"\npeak memory of this process so far: {peak:.2f} GiB")
     if args.picture and CTHEAD.exists():
         cthead_picture(args.picture, args.size)
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .parallel import THREADS, map_chunks
+
 
 def camera_rays(camera, width, height):
     """Ray origins and unit directions (H*W, 3), row 0 at the top of the image."""
@@ -78,6 +80,23 @@ def ray_box(origins, dirs, lo, hi):
     return np.maximum(tmin, 0.0), tmax
 
 
+PARALLEL_FROM = 1 << 17  # points: below, one thread (smaller runs gain less than the threads cost)
+
+
+def in_parallel(fn, p):
+    """``fn(p)`` evaluated in ``THREADS`` runs of points at once (NumPy releases the GIL
+    inside its loops): the same arrays as one call, since samplers and skip bounds treat
+    each point alone. ``fn`` returns an array or a tuple of arrays."""
+    n = len(p)
+    if n < PARALLEL_FROM or THREADS < 2:
+        return fn(p)
+    cuts = np.linspace(0, n, THREADS + 1).astype(int)
+    parts = map_chunks(lambda ab: fn(p[ab[0]:ab[1]]), list(zip(cuts[:-1], cuts[1:])))
+    if isinstance(parts[0], tuple):
+        return tuple(np.concatenate([q[i] for q in parts]) for i in range(len(parts[0])))
+    return np.concatenate(parts)
+
+
 def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, epsilon=1e-3,
           sigma=1.0, max_steps=100_000, progress=None):
     """Front-to-back ray marching of ``sample`` along each ray.
@@ -112,7 +131,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
         p = origins[live] + t[:, None] * dirs[live]
         now = live
         if skip is not None:
-            jump = np.floor(skip(p) / step)
+            jump = np.floor(in_parallel(skip, p) / step)
             far = jump >= 1
             if far.any():  # these rays move on whole steps and are sampled next round
                 k[live[far]] += jump[far]
@@ -121,7 +140,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
         if not now.size:
             continue
         stats["samples"] += now.size
-        out = sample(p)
+        out = in_parallel(sample, p)
         D, c = out[0], out[1]
         ext = out[2] if len(out) > 2 else sigma * D  # layered textures bring their own opacity
         a = 1.0 - np.exp(-ext * step)

@@ -11,6 +11,7 @@ import os
 import threading
 
 import bpy
+import numpy as np
 
 from ..core.bake import prepare, slabs
 from ..core.render import later
@@ -30,6 +31,8 @@ class _Job:
         self.cancelled = False
         self.done = threading.Event()
         self.on_progress = None  # inline runs only: it may touch bpy
+        self.threaded = False  # from the UI: the modal handler shows a preview while it works
+        self.preview = None  # a quick, coarse result the work may publish (render_image)
 
     def progress(self, fraction, label=None):
         if self.cancel:
@@ -114,6 +117,8 @@ class _Runner:
         if job is None:
             return {"CANCELLED"}
         _Runner._busy = True
+        job.threaded = True
+        self._preview = None  # (image, [(space, image it showed)]) once a preview is up
         self._thread = threading.Thread(target=job.run, name="hypertexture", daemon=True)
         self._thread.start()
         wm = context.window_manager
@@ -136,8 +141,10 @@ class _Runner:
             job.cancel = True
             job.done.wait()
             self._teardown(context)
-            return self._end(context)
+            return self._close_preview(self._end(context))
         if event.type == "TIMER":
+            if job.preview is not None and self._preview is None:
+                self._open_preview(context, job.preview)
             context.window_manager.progress_update(job.fraction)
             if context.workspace is not None:
                 context.workspace.status_text_set(
@@ -145,8 +152,45 @@ class _Runner:
             if job.done.is_set():
                 self._thread.join()
                 self._teardown(context)
-                return self._end(context)
+                return self._close_preview(self._end(context))
         return {"PASS_THROUGH"}
+
+    def _open_preview(self, context, rgba):
+        """Show the coarse first look, blown up to the full size, in open Image Editors."""
+        ht = context.scene.hypertexture
+        k = PREVIEW_SCALE
+        big = np.repeat(np.repeat(rgba, k, axis=0), k, axis=1)[:ht.height, :ht.width]
+        img = output.image_datablock(f"{ht.image_name or 'Hypertexture'} (preview)", big)
+        shown = []
+        for area in (context.screen.areas if context.screen else []):
+            if area.type == "IMAGE_EDITOR":
+                shown.append((area.spaces.active, area.spaces.active.image))
+                area.spaces.active.image = img
+        self._preview = (img, shown)
+
+    def _close_preview(self, outcome):
+        """Remove the preview; where the run did not finish, the editors show what they did."""
+        if getattr(self, "_preview", None) is None:
+            return outcome
+        img, shown = self._preview
+        self._preview = None
+        for space, before in shown:
+            if space.image == img:
+                space.image = before
+        bpy.data.images.remove(img)
+        return outcome
+
+
+PREVIEW_SCALE = 4  # the preview's pixels are this many times larger each way
+PREVIEW_SHARE = 0.1  # of the progress bar; the preview's field build is the whole render's
+
+
+def preview_scene(scene):
+    """The scene at 1 / PREVIEW_SCALE of the resolution each way (the same framing)."""
+    img = scene["image"]
+    small = {**img, "width": max(1, -(-img["width"] // PREVIEW_SCALE)),
+             "height": max(1, -(-img["height"] // PREVIEW_SCALE))}
+    return {**scene, "image": small}
 
 
 def _bake_to(path, scene, progress):
@@ -180,8 +224,14 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
         name = ht.image_name or "Hypertexture"
 
         def work(job):
-            job.progress(0.0, "rendering")
-            return render(scene, cache=bridge.CACHE, progress=job.progress)
+            start = 0.0
+            if job.threaded:  # a first look at a sixteenth of the pixels, then the whole
+                job.progress(0.0, "preview")
+                job.preview = render(preview_scene(scene), cache=bridge.CACHE,
+                                     progress=lambda f: job.progress(PREVIEW_SHARE * f))[0]
+                start = PREVIEW_SHARE
+            job.progress(start, "rendering")
+            return render(scene, cache=bridge.CACHE, progress=later(job.progress, start))
 
         def finish(context, result):
             rgba, info = result

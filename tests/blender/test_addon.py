@@ -583,3 +583,28 @@ def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkey
     assert bpy.ops.hypertexture.render_animation() == {"CANCELLED"}
     assert list(tmp_path.iterdir()) == []  # frames 1 and 2 were staged, then removed
     assert "Hypertexture Volume" not in bpy.data.objects
+
+
+def test_from_the_ui_a_coarse_preview_comes_first_and_the_image_is_unchanged(suzanne, fresh):
+    """The worker's part of the preview (the modal handler that shows it needs a window):
+    a threaded job publishes a sixteenth-size first look, then the same image as always."""
+    ops = fresh.hypertexture_addon.ops
+    ht = bpy.context.scene.hypertexture
+    ht.width, ht.height = 48, 30
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    small = ops.preview_scene(scene)
+    assert (small["image"]["width"], small["image"]["height"]) == (12, 8)
+    op = type("Op", (), {})()
+    work, _ = ops.HYPERTEXTURE_OT_render_image.plan(op, bpy.context)
+    job = ops._Job(work)
+    job.threaded = True
+    fractions = []
+    original = job.progress
+    job.progress = lambda f, label=None: (fractions.append(f), original(f, label))
+    job.run()
+    assert job.error is None and job.preview is not None and job.preview.shape == (8, 12, 4)
+    ref, _ = fresh.core.scene.render(scene)
+    np.testing.assert_array_equal(job.result[0], ref)
+    assert fractions == sorted(fractions) and max(fractions) <= 1.0 + 1e-9
+    coarse, _ = fresh.core.scene.render(small)
+    np.testing.assert_array_equal(job.preview, coarse)
