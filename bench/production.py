@@ -1,0 +1,128 @@
+"""Production frames: core's marcher against Cycles rendering the baked volume, one run.
+
+    python bench/production.py [--width 1920 --height 1080] [--samples 16] [--preset fire]
+
+Needs the bpy module (``pip install bpy==5.0.1``). The chess pawn on fire, framed by the same
+camera on both sides (core's automatic camera, given to Blender as a scene camera): core
+renders the frame (march timed; the field is built first and timed apart), core bakes the
+volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
+samples (timed, no denoising, transparent film). Prints a table with the times, their ratio
+and the mean |RGB| between the two images.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from core.bake import prepare, slabs  # noqa: E402
+from core.cache import FieldCache  # noqa: E402
+from core.scene import render  # noqa: E402
+from core.vdb import write as vdb_write  # noqa: E402
+
+PAWN = ROOT.parent / "shared" / "datasets" / "meshes" / "chess_pawn.obj"
+
+
+def blender_camera(bpy, cam, width, height):
+    """Core's perspective camera as a Blender camera object (vertical fov, sensor fit)."""
+    pos, target = np.asarray(cam["position"]), np.asarray(cam["target"])
+    data = bpy.data.cameras.new("bench")
+    data.sensor_fit = "VERTICAL"
+    data.sensor_height = 24.0
+    data.lens = 12.0 / math.tan(math.radians(cam["fov"]) / 2)
+    data.clip_end = 1e5
+    ob = bpy.data.objects.new("bench", data)
+    from mathutils import Vector
+    ob.location = Vector(pos.tolist())
+    ob.rotation_euler = (Vector((target - pos).tolist())).to_track_quat("-Z", "Y").to_euler()
+    return ob
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=1920)
+    ap.add_argument("--height", type=int, default=1080)
+    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--preset", default="fire")
+    args = ap.parse_args()
+    import bpy
+    bpy.utils.expose_bundled_modules()
+    import openvdb
+
+    scene = {"source": {"type": "mesh", "path": str(PAWN)}, "texture": {"preset": args.preset},
+             "image": {"width": args.width, "height": args.height, "background": None}}
+    cache = FieldCache()
+    t = time.perf_counter()
+    render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)  # builds the field
+    t_field = time.perf_counter() - t
+    img, info = render(scene, cache=cache)
+    t_core = info["march_seconds"]
+    t = time.perf_counter()
+    bk = prepare(scene, cache=cache)
+    d = tempfile.mkdtemp()
+    vdb_path = os.path.join(d, "bake.vdb")
+    vdb_write(openvdb, vdb_path, bk.grid, slabs(bk))
+    t_bake = time.perf_counter() - t
+
+    import addon_utils
+    if addon_utils.enable("cycles", default_set=True) is None:  # a user's preferences may have it off
+        raise SystemExit("this Blender has no Cycles")
+    sc = bpy.context.scene
+    for o in list(sc.objects):  # the startup cube, lamp and camera
+        bpy.data.objects.remove(o)
+    vol = bpy.data.volumes.new("bake")
+    vol.filepath = vdb_path
+    vol.render.space = "WORLD"
+    mat = bpy.data.materials.new("bake")
+    nt = mat.node_tree
+    for n in list(nt.nodes):
+        nt.nodes.remove(n)
+    out, pv, attr = (nt.nodes.new(k) for k in ("ShaderNodeOutputMaterial", "ShaderNodeVolumePrincipled",
+                                              "ShaderNodeAttribute"))
+    attr.attribute_name = "emission"  # the add-on's emissive material (hypertexture_addon.output)
+    nt.links.new(attr.outputs["Color"], pv.inputs["Emission Color"])
+    pv.inputs["Emission Strength"].default_value = 1.0
+    pv.inputs["Color"].default_value = (0, 0, 0, 1)
+    nt.links.new(pv.outputs["Volume"], out.inputs["Volume"])
+    vol.materials.append(mat)
+    ob = bpy.data.objects.new("bake", vol)
+    sc.collection.objects.link(ob)
+    cam = blender_camera(bpy, info["camera"], args.width, args.height)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    sc.render.engine = "CYCLES"
+    sc.cycles.device = "CPU"
+    sc.cycles.samples = args.samples
+    sc.cycles.use_denoising = False
+    sc.render.film_transparent = True
+    sc.render.resolution_x, sc.render.resolution_y = args.width, args.height
+    sc.render.resolution_percentage = 100
+    sc.render.image_settings.file_format = "OPEN_EXR"
+    sc.render.filepath = os.path.join(d, "cycles.exr")
+    t = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    t_cycles = time.perf_counter() - t
+    im = bpy.data.images.load(sc.render.filepath)
+    px = np.empty(args.width * args.height * 4, np.float32)
+    im.pixels.foreach_get(px)
+    cyc = px.reshape(args.height, args.width, 4)[::-1]
+    mine = img[..., :3] * img[..., 3:4]
+    diff = float(np.abs(cyc[..., :3] - mine).mean())
+    print(f"| frame | preset | field s | core march s | bake s | Cycles {args.samples} spp s | core / Cycles | "
+          f"mean abs RGB |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| {args.width}x{args.height} | {args.preset} | {t_field:.1f} | {t_core:.1f} | {t_bake:.1f} | "
+          f"{t_cycles:.1f} | {t_core / t_cycles:.2f} | {diff:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
