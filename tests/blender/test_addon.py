@@ -562,6 +562,15 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     assert scene["field"] == {"resolution": 12}
     field = core.scene.build_field(core.scene.validate(scene))
     assert np.allclose(field.grid.spacing, 2.3 / 12)
+    if has_openvdb(fresh):  # an anisotropic scan bakes (on cubic voxels), no "resample" refusal
+        ht.volume_own_voxels = True
+        ht.raw_spacing = (0.2, 0.1, 0.1)
+        ht.vdb_path = str(tmp_path / "ball.vdb")
+        assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+        vdb = fresh.hypertexture_addon.output.openvdb()
+        g = vdb.read(str(tmp_path / "ball.vdb"), "density")
+        a, b = g.transform.indexToWorld((0, 0, 0)), g.transform.indexToWorld((1, 1, 1))
+        assert np.allclose(np.subtract(b, a), b[0] - a[0]) and g.activeVoxelCount() > 0
 
 
 def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkeypatch):
