@@ -77,6 +77,19 @@ def run_case(name, v, f, n, band_vox, analytic, igl, rng):
           f"{ana} | {100 * sign_err:.3f} | {t_vox:.2f} / {vox_err:.2f} | {t_igl} |", flush=True)
 
 
+def soup(seed=3):
+    """A game-asset-like soup of 274 triangles: 20 overlapping boxes of many sizes, every
+    triangle with its own vertices, and 34 large stray triangles through them."""
+    from core.shapes import box_mesh
+    rng = np.random.default_rng(seed)
+    parts = []
+    for _ in range(20):
+        v, f = box_mesh(rng.uniform(0.3, 3.0, 3), rng.uniform(-2, 2, 3))
+        parts.append(v[f])
+    tris = np.concatenate(parts + [rng.uniform(-3, 3, (34, 3, 3))])
+    return tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="skip the 256^3 and 80k-face rows")
@@ -108,6 +121,7 @@ def main():
             continue
         v, f = read_mesh(path)
         run_case(name, v, f, 128, 8, None, igl, rng)
+    run_case("soup (20 boxes, 34 strays)", *soup(), 128, 6, None, igl, rng)
 
 
 if __name__ == "__main__":

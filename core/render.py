@@ -5,6 +5,7 @@ The medium is what both share: the validated scene, its distance field, the samp
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -75,14 +76,16 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
     slack = float(np.linalg.norm(grid.spacing))
 
     def skip(p):
-        if key not in field.memo:
-            field.memo[key] = swept_minimum(grid, key[0], key[1])
+        with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
+            if key not in field.memo:
+                field.memo[key] = swept_minimum(grid, key[0], key[1])
         d = field.memo[key].sample(p)
         return np.where(np.isnan(d), 0.0, d - r_outer - slack - reach_out)
     return skip
 
 
 FIELD_SHARE = 0.3  # of a run's progress bar, when it builds its distance field
+_MEMO_LOCK = threading.Lock()
 
 
 def later(progress, start):
