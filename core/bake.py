@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fields import world_textures
+from .grid import gradient
 from .params import check
 from .render import later, medium
 from .schema import validate
@@ -230,17 +231,6 @@ def _evaluate(bk, k0, k1, deep, full, chunk):
     return ext, rgb, D
 
 
-def _field_gradient(grid, p):
-    """Central differences of the trilinear field at world points p (0 where it is NaN)."""
-    e = 0.5 * float(grid.spacing.min())
-    g = np.empty_like(p)
-    for i in range(3):
-        dp = np.zeros(3)
-        dp[i] = e
-        g[:, i] = np.nan_to_num(grid.sample(p + dp) - grid.sample(p - dp)) / (2 * e)
-    return g
-
-
 def _shade(bk, rgb, grad, pts):
     """Lambert shading of the albedo ``rgb`` at ``pts`` with the normal -``grad`` (the
     baked density's gradient); where D is flat (a plateau) the field's own gradient stands
@@ -251,7 +241,7 @@ def _shade(bk, rgb, grad, pts):
     g = -grad
     flat = np.linalg.norm(g, axis=1) <= 1e-12
     if flat.any():
-        g[flat] = _field_gradient(bk.md.field.grid, pts[flat])
+        g[flat] = gradient(bk.md.field.grid, pts[flat])
     nrm = np.linalg.norm(g, axis=1, keepdims=True)
     n = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)
     lam = np.clip(n @ ldir, 0.0, 1.0)

@@ -83,6 +83,18 @@ class Grid:
         return out.reshape(idx.shape[:-1])
 
 
+def gradient(grid, points):
+    """Central differences of ``grid``'s trilinear field at world points (n, 3), with a step
+    of half its smallest spacing; a difference reaching outside the grid counts as 0."""
+    e = 0.5 * float(grid.spacing.min())
+    g = np.empty_like(points)
+    for i in range(3):
+        dp = np.zeros(3)
+        dp[i] = e
+        g[:, i] = np.nan_to_num(grid.sample(points + dp) - grid.sample(points - dp)) / (2 * e)
+    return g
+
+
 def resample(grid, voxel, chunk=1 << 20):
     """``grid`` on cubic voxels of size ``voxel`` over the same box of voxel centres
     (trilinear; an anisotropic scan becomes isotropic). Returns a float32 Grid."""

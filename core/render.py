@@ -14,7 +14,7 @@ import numpy as np
 from . import animation, control
 from .cache import FieldCache, fingerprint
 from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
-from .grid import swept_minimum
+from .grid import gradient as field_gradient, swept_minimum
 from .march import auto_camera, camera_rays, march, ray_box
 from .noise import pixel_jitter
 from .schema import validate
@@ -125,14 +125,7 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None)
     h = float(grid.spacing.min())
 
     def gradient(p):
-        e = 0.5 * h
-        g = np.empty_like(p)
-        for i in range(3):
-            dp = np.zeros(3)
-            dp[i] = e
-            a, b = grid.sample(p + dp), grid.sample(p - dp)
-            g[:, i] = np.nan_to_num(a - b) / (2 * e)
-        return g
+        return field_gradient(grid, p)
 
     seed = int(s.get("seed", 0))
     light = light if light is not None else s.get("light")
