@@ -21,7 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.distance import classify, segment, surface_voxels, unsigned_distance  # noqa: E402
+from core.distance import classify, distance_field, segment, surface_voxels, unsigned_distance  # noqa: E402
 from core.io import read_nrrd  # noqa: E402
 from core.shapes import ball  # noqa: E402
 
@@ -140,6 +140,23 @@ def run(name, mask, spacing, paper, quick, bands):
               f"{err[0]} | {err[1]} | {err[2]} | {PAPER.get(key, '') if paper else ''} |")
 
 
+def pipelines(mask, spacing, rep):
+    """The whole signed call against SciPy doing the same work in one run: surface voxels
+    (SciPy: a 3x3x3 binary erosion), the transform, the sign."""
+    import scipy.ndimage as ndi
+
+    def scipy_pipe():
+        s = mask & ~ndi.binary_erosion(mask, np.ones((3, 3, 3), bool), border_value=1)
+        d = ndi.distance_transform_edt(~s, sampling=spacing).astype(np.float32)
+        d[mask & ~s] *= -1
+        return d
+    t_s = timed(scipy_pipe, rep)[0]
+    t_o = timed(lambda: distance_field(mask, spacing=spacing), rep)[0]
+    t_b = timed(lambda: distance_field(mask, spacing=spacing, band=8 * min(spacing)), rep)[0]
+    print(f"\nwhole signed call from the mask (surface voxels, transform, sign): SciPy's pipeline {t_s:.3f} s, "
+          f"ours {t_o:.3f} s ({t_o / t_s:.2f}x), ours with a band of 8 voxels {t_b:.3f} s ({t_b / t_s:.2f}x)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "shell", "ball", "all"])
@@ -151,6 +168,7 @@ def main():
     print(f"numpy {numpy.__version__}; times are best of {1 if args.quick else 3} runs (EVDT, 8VCVDT: one)")
     for name, mask, spacing, paper in volumes(args.volume):
         run(name, mask, spacing, paper, args.quick, bands)
+        pipelines(mask, spacing, 1 if args.quick else 3)
 
 
 if __name__ == "__main__":
