@@ -14,14 +14,22 @@ from ..core.image import write_png
 from ..core.vdb import write as vdb_write
 
 
+def unsaved_folder():
+    """Where relative outputs of an unsaved file go: the Temporary Files folder of Blender's
+    preferences, else the system's. Not ``bpy.app.tempdir``: Blender deletes that session
+    folder when it quits, and a bake there would be lost with it."""
+    pref = bpy.context.preferences.filepaths.temporary_directory
+    return bpy.path.abspath(pref) if pref else tempfile.gettempdir()
+
+
 def output_path(path, what):
     """The absolute path of an output, as Blender resolves its own: "//" and other relative
-    paths are relative to the .blend file's folder, or to Blender's temporary folder while
-    the file is unsaved; never to the process's working directory."""
+    paths are relative to the .blend file's folder, or to ``unsaved_folder`` while the file
+    is unsaved; never to the process's working directory."""
     if not path:
         raise ValueError(f"{what}: no path set")
     if path.startswith("//") or not os.path.isabs(path):
-        base = os.path.dirname(bpy.data.filepath) if bpy.data.filepath else bpy.app.tempdir
+        base = os.path.dirname(bpy.data.filepath) if bpy.data.filepath else unsaved_folder()
         path = os.path.join(base, path[2:] if path.startswith("//") else path)
     return os.path.normpath(path)
 

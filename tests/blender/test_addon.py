@@ -401,6 +401,7 @@ def test_missing_output_folders_are_made_as_blender_does_and_taken_back_on_cance
 
 
 def test_default_vdb_path_of_an_unsaved_file_is_in_the_temporary_folder(suzanne, fresh, tmp_path, monkeypatch):
+    """Not the working directory, and not Blender's session folder (gone when it quits)."""
     need_openvdb(fresh)
     assert bpy.data.filepath == ""
     monkeypatch.chdir(tmp_path)
@@ -408,7 +409,8 @@ def test_default_vdb_path_of_an_unsaved_file_is_in_the_temporary_folder(suzanne,
     ht.resolution = 24
     assert ht.vdb_path == "//hypertexture.vdb"
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
-    expect = os.path.join(bpy.app.tempdir, "hypertexture.vdb")
+    expect = os.path.join(fresh.hypertexture_addon.output.unsaved_folder(), "hypertexture.vdb")
+    assert not os.path.normpath(expect).startswith(os.path.normpath(bpy.app.tempdir))  # deleted at quit
     assert os.path.exists(expect) and not os.path.exists(tmp_path / "hypertexture.vdb")
     assert os.path.normpath(bpy.data.objects["Hypertexture Volume"].data.filepath) == os.path.normpath(expect)
     os.remove(expect)
