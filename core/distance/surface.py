@@ -35,14 +35,17 @@ def erode26(mask):
     surface: an object touching the border is open there, as in the paper's data.
     The 3x3x3 cube erosion is separable, so it is three 1-D erosions.
     """
-    out = mask.copy()
+    # Two buffers in the array's own (C) order: copies of moved axes would transpose the
+    # memory, and every later pass would then stride through it (20x slower here).
+    a, b = mask.copy(), np.empty_like(mask)
     for axis in range(3):
-        a = np.moveaxis(out, axis, 0)
-        e = a.copy()
-        e[1:] &= a[:-1]
-        e[:-1] &= a[1:]
-        out = np.moveaxis(e, 0, axis)
-    return out
+        def cut(s):
+            return tuple(s if i == axis else slice(None) for i in range(3))
+        b[...] = a
+        np.logical_and(b[cut(slice(1, None))], a[cut(slice(None, -1))], out=b[cut(slice(1, None))])
+        np.logical_and(b[cut(slice(None, -1))], a[cut(slice(1, None))], out=b[cut(slice(None, -1))])
+        a, b = b, a
+    return a
 
 
 def surface_voxels(mask):
