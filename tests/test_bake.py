@@ -3,6 +3,7 @@ skips, full where light cannot reach, and a volume renderer integrating it (emis
 extinction per unit length) sees what ``render`` draws."""
 import numpy as np
 import pytest
+from conftest import raw_ball
 
 from core.bake import HIDDEN_DEPTH, bake, hidden_below, prepare, slabs
 from core.grid import Grid
@@ -19,17 +20,6 @@ CASES = {
                "layers": [{"texture": {"preset": "melt"}, "blend": 0.3,
                            "clip": {"type": "plane", "normal": [0, 0, 1], "offset": 0.0}}]},
 }
-
-
-def _sphere_volume(path, spacing):
-    """A raw uint8 ball of radius 10 world units, sampled at the given (z, y, x) spacing."""
-    h = np.asarray(spacing, dtype=np.float64)
-    n = np.ceil(32 / h).astype(int)
-    z, y, x = np.indices(n) * h[:, None, None, None]
-    ball = np.sqrt((x - 16) ** 2 + (y - 16) ** 2 + (z - 16) ** 2) <= 10
-    ball.astype(np.uint8).tofile(path)
-    return {"type": "volume", "path": str(path), "threshold": 0.5,
-            "raw": {"shape": n.tolist(), "dtype": "uint8", "spacing": h.tolist()}}
 
 
 def test_scene_lighting_bakes_the_unlit_albedo():
@@ -110,7 +100,7 @@ def test_hidden_voxels_lie_deeper_than_the_hidden_depth():
 
 
 def test_bake_voxels_are_cubic_and_cover_the_room_even_on_an_anisotropic_scan(tmp_path):
-    scene = {"source": _sphere_volume(tmp_path / "ball.raw", (2.0, 1.0, 1.0)), "texture": {"preset": "noise"}}
+    scene = {"source": raw_ball(tmp_path / "ball.raw", (2.0, 1.0, 1.0), 32, 10), "texture": {"preset": "noise"}}
     bg, grids, info = bake(scene)
     md = prepare(scene).md
     lo, hi = md.field.room

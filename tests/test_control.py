@@ -3,6 +3,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import raw_ball
 
 from core import animation, control
 from core.__main__ import main
@@ -125,13 +126,7 @@ def test_mesh_clip_matches_the_same_box_given_analytically(tmp_path):
 def test_a_mesh_clip_covers_an_anisotropic_scan_as_the_same_box_does(tmp_path):
     """On a 2:1:1 scan the clip mesh's field covers the whole world box (it once took the
     scan's shape at the finest spacing and stopped half-way up, weight 0 beyond)."""
-    h = np.array([2.0, 1.0, 1.0])  # z, y, x
-    n = np.ceil(40 / h).astype(int)
-    z, y, x = np.indices(n) * h[:, None, None, None]
-    ball = np.sqrt((x - 20) ** 2 + (y - 20) ** 2 + (z - 20) ** 2) <= 12
-    ball.astype(np.uint8).tofile(tmp_path / "b.raw")
-    src = {"type": "volume", "path": str(tmp_path / "b.raw"), "threshold": 0.5,
-           "raw": {"shape": n.tolist(), "dtype": "uint8", "spacing": h.tolist()}}
+    src = raw_ball(tmp_path / "b.raw", (2.0, 1.0, 1.0), 40, 12)
     lo, hi = np.array([4.0, 4.0, 14.0]), np.array([36.0, 36.0, 36.0])  # the ball's upper part
     v, f = box_mesh(hi - lo, (lo + hi) / 2)
     box = {"type": "box", "min": lo.tolist(), "max": hi.tolist()}

@@ -1,6 +1,7 @@
 """The look floors (core.look) on a small object, so a change cannot silently swallow it."""
 import numpy as np
 import pytest
+from conftest import raw_ball
 
 from core.fields import feature_size, load_source
 from core.look import measure, object_camera
@@ -127,12 +128,7 @@ def test_a_volume_keeps_its_voxels_unless_the_field_asks_for_others(tmp_path):
     from core.fields import build_field
     from core.schema import validate
     h = np.array([2.0, 1.0, 1.0])  # z, y, x
-    n = np.ceil(32 / h).astype(int)
-    z, y, x = np.indices(n) * h[:, None, None, None]
-    ball = np.sqrt((x - 16) ** 2 + (y - 16) ** 2 + (z - 16) ** 2) <= 9
-    ball.astype(np.uint8).tofile(tmp_path / "b.raw")
-    src = {"type": "volume", "path": str(tmp_path / "b.raw"), "threshold": 0.5,
-           "raw": {"shape": n.tolist(), "dtype": "uint8", "spacing": h.tolist()}}
+    src = raw_ball(tmp_path / "b.raw", h, 32, 9)
     own = build_field(validate({"source": src, "texture": {"preset": "noise"}}))
     assert np.allclose(own.grid.spacing, h)
     for field, voxel in (({"voxel_size": 0.5}, 0.5), ({"resolution": 40}, 31 / 40)):
