@@ -111,10 +111,9 @@ def layout(md, settings):
     return BakeGrid(tuple(int(x) for x in n[::-1]), float(h), tuple(float(x) for x in origin))
 
 
-def channels(emissive, glows=None):
-    """The grids a bake writes: ``emissive`` (fire) adds emission and temperature; a lit
-    texture with baked lighting (``glows``) adds emission."""
-    glows = emissive if glows is None else glows
+def channels(emissive, glows):
+    """The grids a bake writes: ``glows`` (fire, or a lit texture with baked lighting) adds
+    emission; ``emissive`` (fire) adds temperature."""
     return ["density", "color"] + (["emission"] if glows else []) + (["temperature"] if emissive else [])
 
 

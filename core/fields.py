@@ -199,10 +199,10 @@ def combine_needs(needs):
             tuple(np.max([n[3] for n in needs], axis=0).tolist()), tuple(np.max([n[4] for n in needs], axis=0).tolist()))
 
 
-def volume_voxels(volume, f):
+def volume_voxels(volume, f, key, cache):
     """A scan's voxels for its field: its own unless the scene's ``field`` asks for others
     (``voxel_size``, or ``resolution`` voxels along the longest side), then resampled to
-    cubic voxels of that size (``core.grid.resample``)."""
+    cubic voxels of that size (``core.grid.resample``), once per source and size."""
     if "voxel_size" in f:
         h = float(f["voxel_size"])
     elif "resolution" in f:
@@ -210,7 +210,7 @@ def volume_voxels(volume, f):
         h = float((hi - lo).max()) / int(f["resolution"])
     else:
         return volume
-    return resample(volume, h)
+    return cache.get(("resampled", key, h), lambda: resample(volume, h))
 
 
 def room_for(volume, lo, hi):
@@ -244,7 +244,7 @@ def build_field(s, cache=None, needs=None, progress=None):
     band_reach, frame_reach, r_exact, below, above = needs if needs is not None else reach(s, unit)
     f = s["field"]
     if kind == "volume":
-        data = volume_voxels(data, f)
+        data = volume_voxels(data, f, skey, cache)
         h = float(data.spacing.min())
     else:
         h = float(f["voxel_size"]) if "voxel_size" in f else (size + 2 * band_reach) / int(

@@ -105,9 +105,10 @@ def resample(grid, voxel, chunk=1 << 20):
                          f"voxels: choose a larger voxel size or a lower resolution")
     out = np.empty(int(np.prod(n)), np.float32)
     shape = tuple(int(x) for x in n[::-1])
+    background = float(np.min(grid.values))
     for i in range(0, out.size, chunk):  # world points a chunk at a time: 24 bytes each
         idx = np.stack(np.unravel_index(np.arange(i, min(i + chunk, out.size)), shape), axis=1)
-        out[i:i + chunk] = grid.sample(lo + idx[:, ::-1] * voxel, outside=float(np.min(grid.values)))
+        out[i:i + chunk] = grid.sample(lo + idx[:, ::-1] * voxel, outside=background)
     return Grid(out.reshape(shape), np.full(3, float(voxel)), lo[::-1].copy())
 
 

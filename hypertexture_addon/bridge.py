@@ -139,16 +139,20 @@ def camera_dict(cam_obj, width, height):
             "up": up.tolist(), "fov": math.degrees(2 * half_v)}
 
 
+def _field(ht):
+    if ht.source == "VOLUME" and ht.volume_own_voxels:
+        return {}  # the scan's own voxels
+    return {"voxel_size": float(ht.voxel_size)} if ht.use_voxel_size else {"resolution": int(ht.resolution)}
+
+
 def scene_dict(context, ht=None):
     """Core's scene description from the properties and the selection (at the current frame)."""
     ht = ht or context.scene.hypertexture
     s = {"source": _source(context, ht), "texture": texture(ht.preset, ht), "seed": int(ht.seed),
-         "field": {"voxel_size": float(ht.voxel_size)} if ht.use_voxel_size else {"resolution": int(ht.resolution)},
+         "field": _field(ht),
          "image": {"width": int(ht.width), "height": int(ht.height),
                    "background": None if ht.transparent else DEFAULT["image"]["background"]},
          "march": {"skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
-    if ht.source == "VOLUME" and ht.volume_own_voxels:
-        s["field"] = {}  # the scan's own voxels
     if ht.texture_unit != "FEATURE":
         s["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
     if ht.step > 0:  # 0: the texture's own step
