@@ -4,10 +4,11 @@
 
 Needs the bpy module (``pip install bpy==5.0.1``). The chess pawn on fire, framed by the same
 camera on both sides (core's automatic camera, given to Blender as a scene camera): core
-renders the frame (march timed; the field is built first and timed apart), core bakes the
+renders the frame (the whole render call timed; the field is built first and timed apart),
+once marching every pixel and once with adaptive pixels (``march.adaptive``), core bakes the
 volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
 samples (timed, no denoising, transparent film). Prints a table with the times, their ratio
-and the mean |RGB| between the two images.
+and the mean |RGB| between each core image and Cycles'.
 """
 from __future__ import annotations
 
@@ -53,6 +54,7 @@ def main():
     ap.add_argument("--height", type=int, default=1080)
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--preset", default="fire")
+    ap.add_argument("--tolerance", type=float, default=0.02, help="the adaptive row's march.adaptive.tolerance")
     args = ap.parse_args()
     import bpy
     bpy.utils.expose_bundled_modules()
@@ -64,8 +66,12 @@ def main():
     t = time.perf_counter()
     render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)  # builds the field
     t_field = time.perf_counter() - t
-    img, info = render(scene, cache=cache)
-    t_core = info["march_seconds"]
+    cores = {}  # mode -> (image, seconds: the whole render call, its field cached)
+    adaptive = {"tolerance": args.tolerance, "levels": 2}
+    for mode, ad in (("every pixel", None), (f"adaptive {args.tolerance:g}, 2 levels", adaptive)):
+        t = time.perf_counter()
+        img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+        cores[mode] = (img, time.perf_counter() - t, info["pixels_marched"] / (args.width * args.height))
     t = time.perf_counter()
     bk = prepare(scene, cache=cache)
     d = tempfile.mkdtemp()
@@ -115,13 +121,14 @@ def main():
     px = np.empty(args.width * args.height * 4, np.float32)
     im.pixels.foreach_get(px)
     cyc = px.reshape(args.height, args.width, 4)[::-1]
-    mine = img[..., :3] * img[..., 3:4]
-    diff = float(np.abs(cyc[..., :3] - mine).mean())
-    print(f"| frame | preset | field s | core march s | bake s | Cycles {args.samples} spp s | core / Cycles | "
-          f"mean abs RGB |")
-    print("|---|---|---|---|---|---|---|---|")
-    print(f"| {args.width}x{args.height} | {args.preset} | {t_field:.1f} | {t_core:.1f} | {t_bake:.1f} | "
-          f"{t_cycles:.1f} | {t_core / t_cycles:.2f} | {diff:.3f} |")
+    print(f"{args.width}x{args.height}, {args.preset}: field {t_field:.1f} s, bake {t_bake:.1f} s, "
+          f"Cycles {args.samples} spp {t_cycles:.1f} s\n")
+    print("| core | pixels marched | core s | core / Cycles | mean abs RGB against Cycles |")
+    print("|---|---|---|---|---|")
+    for mode, (img, t_core, share) in cores.items():
+        mine = img[..., :3] * img[..., 3:4]
+        diff = float(np.abs(cyc[..., :3] - mine).mean())
+        print(f"| {mode} | {share:.3f} | {t_core:.1f} | {t_core / t_cycles:.2f} | {diff:.3f} |")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,10 @@
 For each scene: a reference render at a fine step (a quarter voxel, no skipping), then
 renders at coarser steps with and without empty-space skipping. Columns: step (voxels),
 skipping, time (march only; the distance field is built once per scene and timed apart),
-samples evaluated, samples skipped, RMSE and max error of RGBA against the reference, and
-the images' max difference between skip and no-skip at the same step (should be ~0).
+adaptive pixels (``march.adaptive``), pixels marched (share), samples evaluated, samples
+skipped, RMSE and max error of RGBA against the reference, and the images' max difference
+between skip and no-skip at the same step (should be ~0). ``--hd`` adds fire and fur on the
+chess pawn at 1920 x 1080, with adaptive-pixel rows, and the process's peak memory.
 Noise throughput (points per second per octave) is measured first. ``--picture`` also
 renders the README's CThead picture (noise, fire, fractal on the bone surface, default settings).
 """
@@ -44,30 +46,37 @@ def noise_rate():
     return out
 
 
-def run(name, scene, steps, skips=(False, True)):
+def run(name, scene, steps, skips=(False, True), adaptive=(), ref_step=0.25):
     """Rows per step; with ``skips`` = (True,) only skipping (the reference too: skipping
-    leaves the image equal to the last bit, which the other rows check)."""
+    leaves the image equal to the last bit, which the other rows check). Each
+    ``march.adaptive`` setting in ``adaptive`` adds a row per step (skipping on)."""
     s = validate(scene)
     t = time.perf_counter()
     field = build_field(s)
     t_field = time.perf_counter() - t
     h = float(field.grid.spacing.min())
     print(f"\n#### {name}\n\ngrid {field.grid.shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
-    print("| step (voxels) | skipping | march (s) | samples | skipped | RMSE | max error | skip vs no-skip max diff |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| step (voxels) | skipping | adaptive pixels | march (s) | pixels marched | samples | skipped | RMSE | "
+          "max error | skip vs no-skip max diff |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     ref_skip = skips == (True,)
-    ref, info = render({**scene, "march": {"step": 0.25 * h, "skip": ref_skip, "jitter": False}}, field=field)
-    print(f"| 0.25 (reference) | {'yes' if ref_skip else 'no'} | {info['march_seconds']:.2f} | {info['samples']} | "
-          f"{info['skipped']} | 0 | 0 | |", flush=True)
+    ref, info = render({**scene, "march": {"step": ref_step * h, "skip": ref_skip, "jitter": False}}, field=field)
+    print(f"| {ref_step:g} (reference) | {'yes' if ref_skip else 'no'} | no | {info['march_seconds']:.2f} | 1 | "
+          f"{info['samples']} | {info['skipped']} | 0 | 0 | |", flush=True)
+    n = ref.shape[0] * ref.shape[1]
     for st in steps:
         imgs = {}
-        for skip in skips:
-            img, info = render({**scene, "march": {"step": st * h, "skip": skip, "jitter": False}}, field=field)
-            imgs[skip] = img
+        for skip, ad in [(sk, None) for sk in skips] + [(True, a) for a in adaptive]:
+            img, info = render({**scene, "march": {"step": st * h, "skip": skip, "jitter": False, "adaptive": ad}},
+                               field=field)
+            if ad is None:
+                imgs[skip] = img
             e = img.astype(np.float64) - ref
-            diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip and False in imgs else ""
-            print(f"| {st:g} | {'yes' if skip else 'no'} | {info['march_seconds']:.2f} | {info['samples']} | "
-                  f"{info['skipped']} | {np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
+            diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip and ad is None and False in imgs else ""
+            label = f"{ad['tolerance']:g}, {ad['levels']} levels" if ad else "no"
+            print(f"| {st:g} | {'yes' if skip else 'no'} | {label} | {info['march_seconds']:.2f} | "
+                  f"{info['pixels_marched'] / n:.3f} | {info['samples']} | {info['skipped']} | "
+                  f"{np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
 
 
 def cthead_picture(path, size):
@@ -87,7 +96,7 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--picture", help="also write the CThead picture (PNG) here")
-    ap.add_argument("--hd", action="store_true", help="also fire on the chess pawn at 1920 x 1080 (≈ 5 min)")
+    ap.add_argument("--hd", action="store_true", help="also fire and fur on the chess pawn at 1920 x 1080 (≈ 15 min)")
     args = ap.parse_args()
     for dt, rate in noise_rate():
         print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
@@ -103,8 +112,12 @@ def main():
     else:
         print(f"(skipping the CThead: {CTHEAD} not found)")
     if args.hd and PAWN.exists():
-        run("chess pawn on fire, 1920 x 1080", {"source": {"type": "mesh", "path": str(PAWN)},
-                                                "image": {"width": 1920, "height": 1080}}, [1.0, 2.0], skips=(True,))
+        hd = {"source": {"type": "mesh", "path": str(PAWN)}, "image": {"width": 1920, "height": 1080}}
+        adaptive = [{"tolerance": 0.02, "levels": 2}, {"tolerance": 0.05, "levels": 2}, {"tolerance": 0.02, "levels": 3}]
+        run("chess pawn on fire, 1920 x 1080", hd, [1.0, 2.0], skips=(True,), adaptive=adaptive)
+        # Fur asks for a 0.3-voxel step (its strands are thin): its reference is a third of that.
+        run("chess pawn with fur, 1920 x 1080", {**hd, "texture": {"preset": "fur"}}, [0.3], skips=(True,),
+            adaptive=adaptive[:2], ref_step=0.1)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20  # KiB on Linux
         print(f"\npeak memory of this process so far: {peak:.2f} GiB")
     if args.picture and CTHEAD.exists():

@@ -82,6 +82,23 @@ class Grid:
         out = trilinear(self.values, flat, outside)
         return out.reshape(idx.shape[:-1])
 
+    def corner(self, points, outside=np.nan):
+        """``values`` at the lowest corner of each world point's cell (the voxel trilinear
+        interpolation there starts from): one lookup instead of eight, for bounds that hold
+        at every corner of the cell. Points outside the box of voxel centres get ``outside``."""
+        idx = self.world_to_index(points).reshape(-1, 3)
+        shape = np.array(self.values.shape)
+        inside = np.all((idx >= 0) & (idx <= shape - 1), axis=1)
+        base = np.minimum(np.floor(idx[inside]).astype(np.intp), np.maximum(shape - 2, 0))
+        out = np.full(len(idx), outside, dtype=np.float64)
+        out[inside] = self.values.reshape(-1).take(base @ _strides(shape))
+        return out.reshape(np.shape(points)[:-1])
+
+
+def _strides(shape):
+    """Element strides of a C-ordered array of ``shape`` (z, y, x)."""
+    return np.array([shape[1] * shape[2], shape[2], 1], dtype=np.intp)
+
 
 def gradient(grid, points):
     """Central differences of ``grid``'s trilinear field at world points (n, 3), with a step
@@ -127,7 +144,7 @@ def trilinear(values, idx, outside=np.nan):
     t = q - base
     # The eight corners as offsets into the flat array (one gather each, not a 3-D index);
     # an axis of one voxel has no second corner.
-    stride = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.intp)
+    stride = _strides(shape)
     dz, dy, dx = np.where(shape > 1, stride, 0)
     i000 = base @ stride
     flat = v.reshape(-1)

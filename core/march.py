@@ -14,13 +14,17 @@ marching and the image is identical, with far fewer density evaluations.
 """
 from __future__ import annotations
 
+import threading
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+
 import numpy as np
 
-from .parallel import THREADS, map_chunks
+from .parallel import THREADS
 
 
-def camera_rays(camera, width, height):
-    """Ray origins and unit directions (H*W, 3), row 0 at the top of the image."""
+def camera_rays(camera, width, height, pixels=None):
+    """Ray origins and unit directions (H*W, 3), row 0 at the top of the image; with
+    ``pixels`` (row-major indices) only those pixels' rays, in that order."""
     pos = np.asarray(camera["position"], dtype=np.float64)
     target = np.asarray(camera["target"], dtype=np.float64)
     up = np.asarray(camera.get("up", (0.0, 0.0, 1.0)), dtype=np.float64)
@@ -34,8 +38,12 @@ def camera_rays(camera, width, height):
     right /= np.linalg.norm(right)
     true_up = np.cross(right, fwd)
     aspect = width / height
-    ys = (1 - (np.arange(height) + 0.5) / height * 2)[:, None]
-    xs = ((np.arange(width) + 0.5) / width * 2 - 1)[None, :]
+    if pixels is None:
+        rows, cols = np.arange(height)[:, None], np.arange(width)[None, :]
+    else:
+        rows, cols = np.divmod(np.asarray(pixels, dtype=np.intp), width)
+    ys = 1 - (rows + 0.5) / height * 2
+    xs = (cols + 0.5) / width * 2 - 1
     if camera.get("type", "perspective") == "orthographic":
         half = float(camera.get("size", 2.0)) / 2
         org = pos + (xs[..., None] * half * aspect) * right + (ys[..., None] * half) * true_up
@@ -80,41 +88,84 @@ def ray_box(origins, dirs, lo, hi):
     return np.maximum(tmin, 0.0), tmax
 
 
-PARALLEL_FROM = 1 << 17  # points: below, one thread (smaller runs gain less than the threads cost)
+PARALLEL_FROM = 1 << 15  # rays: below, one thread (on small arrays two threads mostly wait for the GIL)
 
 
-def in_parallel(fn, p):
-    """``fn(p)`` evaluated in ``THREADS`` runs of points at once (NumPy releases the GIL
-    inside its loops): the same arrays as one call, since samplers and skip bounds treat
-    each point alone. ``fn`` returns an array or a tuple of arrays."""
-    n = len(p)
-    if n < PARALLEL_FROM or THREADS < 2:
-        return fn(p)
-    cuts = np.linspace(0, n, THREADS + 1).astype(int)
-    parts = map_chunks(lambda ab: fn(p[ab[0]:ab[1]]), list(zip(cuts[:-1], cuts[1:])))
-    if isinstance(parts[0], tuple):
-        return tuple(np.concatenate([q[i] for q in parts]) for i in range(len(parts[0])))
-    return np.concatenate(parts)
+class _Stopped(Exception):
+    """A tile's march told to stop because another tile's progress raised."""
 
 
 def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, epsilon=1e-3,
-          sigma=1.0, max_steps=100_000, progress=None):
+          sigma=1.0, max_steps=100_000, progress=None, threads=None):
     """Front-to-back ray marching of ``sample`` along each ray.
 
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
     (already shaded) colour of that sample. ``sigma`` is the opacity per unit length at
     D = 1; a sampler may instead return a third array, the extinction per unit length of
     each sample (blended textures of different opacity, ``core.control``).
-    ``progress(fraction of rays finished)`` is called every step (it may raise to stop).
+    ``progress(fraction of rays finished)`` is called every step, always in the caller's
+    thread (it may raise to stop).
     Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
+
+    The rays are marched as ``threads`` (default ``THREADS``) interleaved tiles at once,
+    every ``threads``-th pixel each, so the tiles' work is alike; NumPy releases the GIL
+    inside its loops, so the tiles' whole marches, bookkeeping included, run side by side.
+    Each ray is marched alone, so the result is the same on any number of threads.
     """
+    n = origins.shape[0]
+    threads = THREADS if threads is None else int(threads)
+    j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
+    args = (sample, step, skip, epsilon, sigma, max_steps)
+    if threads < 2 or n < PARALLEL_FROM:
+        return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
+    tiles = [slice(i, None, threads) for i in range(threads)]
+    done = [0.0] * threads
+    stop = threading.Event()
+
+    def run(i):
+        def tick(f):
+            done[i] = f
+            if stop.is_set():
+                raise _Stopped
+        sl = tiles[i]
+        return _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], *args, progress=tick)
+
+    with ThreadPoolExecutor(threads) as ex:
+        futures = [ex.submit(run, i) for i in range(threads)]
+        try:
+            while True:
+                finished, pending = wait(futures, timeout=0.05, return_when=FIRST_EXCEPTION)
+                for f in finished:
+                    f.result()  # a tile's error stops the others
+                if not pending:
+                    break
+                if progress is not None:  # in the caller's thread, as promised
+                    progress(sum(done) / threads)
+            parts = [f.result() for f in futures]
+        except BaseException:
+            stop.set()  # the tiles end at their next step; then the error goes on
+            wait(futures)
+            raise
+    rgba = np.empty((n, 4))
+    stats = {"samples": 0, "skipped": 0, "steps": 0}
+    for sl, (part, st) in zip(tiles, parts):
+        rgba[sl] = part
+        stats = {"samples": stats["samples"] + st["samples"], "skipped": stats["skipped"] + st["skipped"],
+                 "steps": max(stats["steps"], st["steps"])}
+    return rgba, stats
+
+
+def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, max_steps, progress):
+    """``march`` on one thread: all live rays advance one step per round.
+
+    A ray whose last sample had density asks ``skip`` nothing: the medium is at most a step
+    away, so the bound could not jump it (it would be sampled all the same)."""
     n = origins.shape[0]
     rgb = np.zeros((n, 3))
     alpha = np.zeros(n)
-    hit = t_near < t_far
-    live = np.flatnonzero(hit)
-    j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
+    live = np.flatnonzero(t_near < t_far)
     k = np.zeros(n)  # sample index along each ray
+    near = np.zeros(n, dtype=bool)  # its last sample had density
     stats = {"samples": 0, "skipped": 0, "steps": 0}
     lim = 1.0 - epsilon
     total = max(live.size, 1)
@@ -124,23 +175,26 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
             progress(1.0 - live.size / total)
         t = t_near[live] + (k[live] + j[live]) * step
         inside = t < t_far[live]
-        live = live[inside]
-        t = t[inside]
-        if not live.size:
-            break
+        if not inside.all():
+            live, t = live[inside], t[inside]
+            if not live.size:
+                break
         p = origins[live] + t[:, None] * dirs[live]
         now = live
         if skip is not None:
-            jump = np.floor(in_parallel(skip, p) / step)
+            ask = np.flatnonzero(~near[live])
+            jump = np.floor(skip(p[ask]) / step) if ask.size else np.zeros(0)
             far = jump >= 1
             if far.any():  # these rays move on whole steps and are sampled next round
-                k[live[far]] += jump[far]
+                k[live[ask[far]]] += jump[far]
                 stats["skipped"] += int(jump[far].sum())
-                now, p = live[~far], p[~far]
+                keep = np.ones(live.size, dtype=bool)
+                keep[ask[far]] = False
+                now, p = live[keep], p[keep]
         if not now.size:
             continue
         stats["samples"] += now.size
-        out = in_parallel(sample, p)
+        out = sample(p)
         D, c = out[0], out[1]
         ext = out[2] if len(out) > 2 else sigma * D  # layered textures bring their own opacity
         a = 1.0 - np.exp(-ext * step)
@@ -150,7 +204,10 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
         rgb[now] += w[:, None] * c
         alpha[now] += w
         k[now] += 1
-        done = np.zeros(n, dtype=bool)
-        done[now] = solid | (alpha[now] >= lim)
-        live = live[~done[live]]
+        near[now] = D > 0
+        finished = solid | (alpha[now] >= lim)
+        if finished.any():
+            gone = np.zeros(n, dtype=bool)
+            gone[now[finished]] = True
+            live = live[~gone[live]]
     return np.concatenate([rgb, alpha[:, None]], axis=1), stats

@@ -44,17 +44,18 @@ def permutation(seed=0):
         p = _PERLIN
     else:
         p = np.random.default_rng(int(seed)).permutation(256).astype(np.int32)
-    out = np.concatenate([p, p])
+    out = np.concatenate([p, p]).astype(np.intp)  # indices: gathers take them as they are
     out.setflags(write=False)
     return out
 
 
 def _split(x):
-    """Lattice cell (int, mod 256) and fraction, from float64 coordinates."""
+    """Lattice cell (mod 256, as array indices) and fraction, from float64 coordinates."""
     xi = np.floor(x)
-    return np.mod(xi, 256.0).astype(np.int32), x - xi
-
-
+    frac = x - xi
+    if np.abs(xi).max(initial=0.0) < 2.0 ** 52:  # exact as integers: wrap with a mask
+        return xi.astype(np.intp) & 255, frac
+    return np.mod(xi, 256.0).astype(np.intp), frac
 @lru_cache(maxsize=64)
 def _gradient_tables(seed, dtype):
     """For each permutation entry, its gradient's (x, y, z): one gather per corner and axis."""
@@ -74,15 +75,26 @@ def noise(points, seed=0, dtype=np.float64):
     dtype = np.dtype(dtype).type
     perm = permutation(seed)
     gx, gy, gz = _gradient_tables(int(seed or 0), dtype)
-    (X, x), (Y, y), (Z, z) = (_split(p[..., i]) for i in range(3))
+    shape = p.shape[:-1]
+    p = p.reshape(-1, 3)  # 1-D work arrays (a single point too): gathers write into them
+    (X, x), (Y, y), (Z, z) = (_split(p[:, i]) for i in range(3))
     x, y, z = (c.astype(dtype, copy=False) for c in (x, y, z))
     u, v, w = (c * c * c * (c * (c * 6 - 15) + 10) for c in (x, y, z))
-    A = perm[X] + Y
-    B = perm[X + 1] + Y
-    AA, AB, BA, BB = perm[A] + Z, perm[A + 1] + Z, perm[B] + Z, perm[B + 1] + Z
+    take = perm.take  # a gather by ready indices, the fastest NumPy has
+    A = take(X) + Y
+    B = take(X + 1) + Y
+    AA, AB, BA, BB = take(A) + Z, take(A + 1) + Z, take(B) + Z, take(B + 1) + Z
 
     def grad(i, dx, dy, dz):  # the corner hashed to perm[i]: its gradient dotted with the offset
-        return gx[i] * dx + gy[i] * dy + gz[i] * dz
+        out = gx.take(i)
+        out *= dx
+        tmp = gy.take(i)
+        tmp *= dy
+        out += tmp
+        gz.take(i, out=tmp)
+        tmp *= dz
+        out += tmp
+        return out
 
     def lerp(t, a, b):  # b is a fresh temporary: work in place
         b -= a
@@ -97,7 +109,7 @@ def noise(points, seed=0, dtype=np.float64):
                   lerp(u, grad(AB, x, y1, z), grad(BB, x1, y1, z))),
              lerp(v, lerp(u, grad(AA + 1, x, y, z1), grad(BA + 1, x1, y, z1)),
                   lerp(u, grad(AB + 1, x, y1, z1), grad(BB + 1, x1, y1, z1))))
-    return n
+    return n.reshape(shape)
 
 
 def _octave_offset(seed, i):

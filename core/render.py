@@ -17,6 +17,7 @@ from .fields import Field, build_field, cached_source, combine_needs, radii, rea
 from .grid import gradient as field_gradient, swept_minimum
 from .march import auto_camera, camera_rays, march, ray_box
 from .noise import pixel_jitter
+from .pixels import check_adaptive, refine
 from .schema import validate
 from .texture import displacement_bound, displacement_box, make_sampler, surface_reach
 
@@ -67,8 +68,8 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
     r_outer + t of the surface. ``swept_minimum`` G holds, at each voxel, the minimum of the
     field over that box widened by three cells in all (the cells of p, of p + b and of its
     nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
-    corners of p's cell and hence at their trilinear mean. Jumping t <= G(p) - |h| - r_outer
-    is therefore safe. Density steps that read d at p itself and reach ``reach_out`` beyond
+    corners of p's cell: G at one of them (the lowest, one lookup) bounds the jump, and
+    t <= G(corner) - |h| - r_outer is safe. Density steps that read d at p itself and reach ``reach_out`` beyond
     the surface (fur) need d(p) < reach_out: subtracting it too keeps the jump safe.
     """
     grid = field.grid
@@ -79,7 +80,7 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
         with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
             if key not in field.memo:
                 field.memo[key] = swept_minimum(grid, key[0], key[1])
-        d = field.memo[key].sample(p)
+        d = field.memo[key].corner(p)
         return np.where(np.isnan(d), 0.0, d - r_outer - slack - reach_out)
     return skip
 
@@ -161,14 +162,31 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     lo, hi = grid.bounds()
     cam = s.get("camera") or auto_camera(*md.field.view)
     W, H = s["image"]["width"], s["image"]["height"]
-    org, dirs = camera_rays(cam, W, H)
-    tn, tf = ray_box(org, dirs, lo, hi)
     jit = pixel_jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
+    skip = md.skip if m.get("skip", True) else None
+    eps = float(m.get("epsilon", 1e-3))
+    rest = later(progress, md.done)
+    stats = {"samples": 0, "skipped": 0, "steps": 0}
+
+    def march_pixels(idx, share=(0.0, 1.0)):  # idx: flat pixel indices, or None for all
+        a, b = share
+        tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
+        org, dirs = camera_rays(cam, W, H, idx)
+        tn, tf = ray_box(org, dirs, lo, hi)
+        rgba, st = march(org, dirs, tn, tf, md.sample, md.step, skip,
+                         None if jit is None else jit[slice(None) if idx is None else idx], eps, md.sigma,
+                         progress=tick)
+        for key in stats:
+            stats[key] += st[key]
+        return rgba
+
     t1 = time.perf_counter()
-    rgba, stats = march(org, dirs, tn, tf, md.sample, md.step, md.skip if m.get("skip", True) else None, jit,
-                        float(m.get("epsilon", 1e-3)), md.sigma, progress=later(progress, md.done))
+    adaptive = check_adaptive(m.get("adaptive"))
+    if adaptive["tolerance"] > 0:
+        img, marched = refine(march_pixels, W, H, adaptive["tolerance"], adaptive["levels"])
+    else:
+        img, marched = march_pixels(None).reshape(H, W, 4), W * H
     t_march = time.perf_counter() - t1
-    img = rgba.reshape(H, W, 4)
     bg = s["image"].get("background")
     if bg is not None:
         img = img.copy()
@@ -178,7 +196,7 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         a = img[..., 3:4]
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
     info = {"field_seconds": md.t_field, "march_seconds": t_march, "samples": stats["samples"],
-            "skipped": stats["skipped"], "steps": stats["steps"], "grid": grid.shape,
+            "skipped": stats["skipped"], "steps": stats["steps"], "pixels_marched": marched, "grid": grid.shape,
             "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
             "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
     return img.astype(np.float32), info

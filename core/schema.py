@@ -14,6 +14,7 @@ from . import animation, presets
 from .control import BARE, validate_clip
 from .fields import FIELD_RESOLUTION, check_source
 from .params import Param, check
+from .pixels import check_adaptive
 from .texture import LIGHT_PARAMS, validate_texture
 
 DEFAULT = {
@@ -137,6 +138,7 @@ def _validate_settings(s):
         raise ValueError(f"march.step_voxels must lie in [0.01, 100] (voxels), got {m['step_voxels']}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
+    check_adaptive(m.get("adaptive"))
     b = s.get("bake", {})
     if not isinstance(b, dict) or set(b) - set(BAKE_PARAMS):
         raise ValueError(f"bake must be an object with keys {sorted(BAKE_PARAMS)}, got {b!r}")

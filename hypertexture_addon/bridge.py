@@ -157,6 +157,8 @@ def scene_dict(context, ht=None):
         s["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
     if ht.step > 0:  # 0: the texture's own step
         s["march"]["step_voxels"] = float(ht.step)
+    if ht.adaptive_tolerance > 0:
+        s["march"]["adaptive"] = {"tolerance": float(ht.adaptive_tolerance), "levels": int(ht.adaptive_levels)}
     if not ht.auto_radii:
         s["r_inner"], s["r_outer"] = check_radii(ht.r_inner, ht.r_outer)
     if ht.clip_object is not None:

@@ -87,6 +87,11 @@ def draw_settings(layout, ht):
     row.prop(ht, "skip")
     row.prop(ht, "jitter")
     row.prop(ht, "transparent")
+    row = box.row(align=True)
+    row.prop(ht, "adaptive_tolerance")
+    sub = row.row(align=True)
+    sub.active = ht.adaptive_tolerance > 0
+    sub.prop(ht, "adaptive_levels")
     box.prop(ht, "image_name")
     box.prop(ht, "output_path")
     box.operator("hypertexture.render_image", icon="RENDER_STILL")

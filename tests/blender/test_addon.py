@@ -119,7 +119,7 @@ def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_doe
     ht.camera = "AUTO"
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     assert scene["texture"] == {"preset": preset} and "unit" not in scene and "r_outer" not in scene
-    assert "step_voxels" not in scene["march"]
+    assert "step_voxels" not in scene["march"] and "adaptive" not in scene["march"]
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     mine = image_array(bpy.data.images["Hypertexture"])
     cli, _ = fresh.core.scene.render({"source": {"type": "mesh", "path": str(PAWN)}, "texture": {"preset": preset},
@@ -258,6 +258,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     ht.r_inner, ht.r_outer = -0.1, 0.2
     ht.width, ht.height = 60, 30
     ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
+    ht.adaptive_tolerance, ht.adaptive_levels = 0.03, 3
     ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "SPHERE", True
     ht.other_preset, ht.blend = "melt", 0.25
     ht.texture_unit = "WORLD"
@@ -282,7 +283,8 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     assert clip["radius"] == pytest.approx(0.5)
     assert got == {"texture": {"preset": "noise", "frequency": 6.0}, "seed": 3, "field": {"resolution": 40},
                    "image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
-                   "march": {"skip": False, "jitter": False, "step_voxels": 0.5},
+                   "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
+                             "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
                    "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2), "unit": 1.0}
 
 

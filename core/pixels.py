@@ -1,0 +1,87 @@
+"""Adaptive pixels: march a coarse lattice of pixels, then only those its neighbours disagree on.
+
+Image-space refinement in the manner of Whitted's (1980) adaptive supersampling, run
+coarse to fine: with ``levels`` L, the pixels whose row and column are multiples of
+s = 2**L are marched first. Each halving of s then adds the pixels half-way between known
+ones: on rows between two known pixels s apart, on columns likewise, and at cell centres
+between the four known corners. A new pixel whose neighbours all lie in the image and
+differ by at most ``tolerance`` in every premultiplied RGBA channel takes their mean; the
+others are marched, all of a level's in one run (so a level costs one march, whatever its
+size). So every interpolated pixel lies within the range of neighbours that agree to
+``tolerance``, and edges, silhouettes and fine structure that show at the lattice are
+marched at full resolution. What the lattice cannot see is a feature narrower than s
+pixels lying wholly between its pixels: choose L so that the texture's finest detail spans
+more than 2**L pixels (at 1920 x 1080 a voxel often spans ten or more).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .params import Param, check
+
+ADAPTIVE_PARAMS = {
+    "tolerance": Param(0.0, 0, 1, doc="largest RGBA difference between neighbours that are interpolated; 0: off"),
+    "levels": Param(2, 1, 6, doc="the first lattice marches every 2**levels-th pixel of each row and column"),
+}
+
+
+def check_adaptive(spec, where="march.adaptive"):
+    """A checked ``{"tolerance", "levels"}`` dict (None: off)."""
+    if spec is None:
+        return check(ADAPTIVE_PARAMS, {}, where)
+    if not isinstance(spec, dict) or set(spec) - set(ADAPTIVE_PARAMS):
+        raise ValueError(f"{where} must be an object with keys {sorted(ADAPTIVE_PARAMS)} (or none), got {spec!r}")
+    out = check(ADAPTIVE_PARAMS, spec, where)
+    if int(out["levels"]) != out["levels"]:
+        raise ValueError(f"{where}: 'levels' must be a whole number from 1 to 6, got {out['levels']!r}")
+    out["levels"] = int(out["levels"])
+    return out
+
+
+def _halving(s):
+    """The pixels that halving spacing ``s`` adds: (row offset, column offset, neighbours)."""
+    h = s // 2
+    return [((0, h), [(0, -h), (0, h)]),
+            ((h, 0), [(-h, 0), (h, 0)]),
+            ((h, h), [(-h, -h), (-h, h), (h, -h), (h, h)])]
+
+
+def refine(march_pixels, width, height, tolerance, levels=2):
+    """An image (height, width, 4) of premultiplied RGBA, marching as few pixels as the
+    tolerance lets (module docstring).
+
+    ``march_pixels(flat pixel indices, (start, end)) -> rgba (k, 4)`` marches those pixels
+    (row-major indices; possibly none); (start, end) is the share of the whole run this call
+    is, for progress. Returns (image, number of pixels marched).
+    """
+    s = 2 ** int(levels)
+    img = np.zeros((height, width, 4))
+    n_runs = 1 + int(levels)
+    runs = 0
+
+    def marched(rows, cols):
+        nonlocal runs
+        img[rows, cols] = march_pixels(rows * width + cols, (runs / n_runs, (runs + 1) / n_runs))
+        runs += 1
+        return rows.size
+
+    rows, cols = np.meshgrid(np.arange(0, height, s), np.arange(0, width, s), indexing="ij")
+    count = marched(rows.ravel(), cols.ravel())
+    while s > 1:
+        todo = []
+        for (dy, dx), nbrs in _halving(s):
+            # The new pixels and each neighbour as strided views: neighbours past the image's
+            # far edges leave the last row or column of new pixels without them.
+            new = img[dy::s, dx::s]
+            views = [img[dy + oy::s, dx + ox::s] for oy, ox in nbrs]
+            ny, nx = min(v.shape[0] for v in views), min(v.shape[1] for v in views)
+            vals = np.stack([v[:ny, :nx] for v in views])
+            agree = np.all(vals.max(axis=0) - vals.min(axis=0) <= tolerance, axis=-1)
+            new[:ny, :nx][agree] = vals.mean(axis=0)[agree]
+            march_here = np.ones(new.shape[:2], dtype=bool)
+            march_here[:ny, :nx] = ~agree
+            r, c = np.nonzero(march_here)
+            todo.append((dy + r * s, dx + c * s))
+        count += marched(np.concatenate([t[0] for t in todo]), np.concatenate([t[1] for t in todo]))
+        s //= 2
+    return img, count

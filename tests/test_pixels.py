@@ -1,0 +1,147 @@
+"""Adaptive pixels (core.pixels) and the marcher's tiles on both cores: against full marches."""
+import threading
+
+import numpy as np
+import pytest
+
+import core.march as march_module
+from core.march import march
+from core.pixels import refine
+from core.render import Cancelled
+from core.scene import render, validate
+
+
+def pixels_of(fn, width, height, log=None):
+    """A ``march_pixels`` that 'marches' pixel (row, col) as fn(row, col) -> rgba (k, 4)."""
+    def march_pixels(idx, share):
+        assert 0 <= share[0] < share[1] <= 1
+        if log is not None:
+            log.append(np.asarray(idx))
+        r, c = np.divmod(np.asarray(idx), width)
+        return fn(r.astype(float), c.astype(float))
+    return march_pixels
+
+
+def truth(fn, width, height):
+    r, c = np.mgrid[0:height, 0:width].astype(float)
+    return fn(r.ravel(), c.ravel()).reshape(height, width, 4)
+
+
+def ramp(r, c):  # a linear image: the mean of two or four neighbours is exact
+    return np.stack([r / 100, c / 200, (r + c) / 300, np.full_like(r, 0.5)], axis=1)
+
+
+def disk(r, c):  # a convex shape: its inside is the convex hull of any neighbours inside it
+    inside = (r - 41.3) ** 2 + (c - 57.7) ** 2 < 30.2 ** 2
+    return np.where(inside[:, None], [0.9, 0.5, 0.1, 1.0], 0.0)
+
+
+@pytest.mark.parametrize("levels", [1, 2, 3])
+def test_a_linear_image_is_exact_from_a_coarse_lattice(levels):
+    W, H = 101, 64
+    img, n = refine(pixels_of(ramp, W, H), W, H, tolerance=0.5, levels=levels)
+    assert np.allclose(img, truth(ramp, W, H), atol=1e-12)
+    assert n < W * H * (1.5 / 4 ** levels + 0.05)  # the lattice, and the far edges' strips
+
+
+def test_a_convex_silhouette_is_exact_and_only_its_edge_is_refined():
+    W, H, log = 120, 90, []
+    img, n = refine(pixels_of(disk, W, H, log), W, H, tolerance=0.01, levels=3)
+    assert np.array_equal(img, truth(disk, W, H))
+    idx = np.concatenate(log)
+    assert idx.size == n == np.unique(idx).size  # no pixel marched twice
+    assert n < 0.35 * W * H
+
+
+def test_disagreeing_neighbours_are_marched_and_tolerance_zero_marches_every_difference():
+    W, H = 64, 48
+    rng = np.random.default_rng(1)
+    noise = rng.random((H * W, 4))
+    img, n = refine(pixels_of(lambda r, c: noise[(r * W + c).astype(int)], W, H), W, H, tolerance=0.0)
+    assert np.array_equal(img, noise.reshape(H, W, 4)) and n == W * H
+
+
+@pytest.mark.parametrize("W, H", [(1, 1), (1, 9), (7, 1), (5, 7), (17, 16)])
+def test_every_pixel_is_filled_at_odd_sizes(W, H):
+    img, n = refine(pixels_of(disk, W, H), W, H, tolerance=0.01, levels=2)
+    assert img.shape == (H, W, 4) and np.all(np.isfinite(img)) and n <= W * H
+
+
+SCENE = {"image": {"width": 96, "height": 80}, "field": {"resolution": 48}}
+
+
+def test_adaptive_render_is_close_to_the_full_one_and_marches_fewer_pixels():
+    full, fi = render(SCENE)
+    part, pi = render({**SCENE, "march": {"adaptive": {"tolerance": 0.02, "levels": 2}}})
+    assert pi["pixels_marched"] < 0.6 * fi["pixels_marched"] and pi["samples"] < fi["samples"]
+    err = np.abs(part.astype(float) - full)
+    assert np.sqrt(np.mean(err ** 2)) < 0.01
+    off, _ = render({**SCENE, "march": {"adaptive": {"tolerance": 0}}})
+    assert np.array_equal(off, full)
+
+
+@pytest.mark.parametrize("spec, words", [({"tolerance": 2}, "march.adaptive: 'tolerance' must lie in"),
+                                         ({"levels": 9}, "march.adaptive: 'levels' must lie in"),
+                                         ({"levels": 1.5}, "march.adaptive: 'levels' must be a whole"),
+                                         ({"tol": 0.1}, "march.adaptive must be an object"),
+                                         (0.1, "march.adaptive must be an object")])
+def test_bad_adaptive_settings_are_refused_by_name(spec, words):
+    with pytest.raises(ValueError, match=words):
+        validate({"march": {"adaptive": spec}})
+
+
+def _rays(n, seed=0):
+    rng = np.random.default_rng(seed)
+    o = np.column_stack([rng.uniform(-1, 1, (n, 2)), np.full(n, -3.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1))
+    return o, d, np.full(n, 1.0), np.full(n, 5.0)
+
+
+def _ball(p):
+    D = np.clip(1.0 - np.linalg.norm(p - [0, 0, 0], axis=1), 0, 1)
+    return D, np.repeat(D[:, None], 3, axis=1)
+
+
+def test_tiles_on_two_threads_give_the_same_image_as_one(monkeypatch):
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    o, d, tn, tf = _rays(999)
+    a, sa = march(o, d, tn, tf, _ball, 0.05, threads=1)
+    b, sb = march(o, d, tn, tf, _ball, 0.05, threads=2)
+    c, _ = march(o, d, tn, tf, _ball, 0.05, threads=3)
+    assert np.array_equal(a, b) and np.array_equal(a, c) and sa["samples"] == sb["samples"]
+
+
+def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypatch):
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    o, d, tn, tf = _rays(4000)
+    caller, seen = threading.get_ident(), []
+
+    calls = []
+
+    def slow(p):  # long enough for the caller to be asked about progress
+        calls.append(1)
+        threading.Event().wait(0.02)
+        return _ball(p)
+
+    def progress(f):
+        seen.append((threading.get_ident(), f))
+        if len(seen) == 3:
+            raise Cancelled()
+    with pytest.raises(Cancelled):
+        march(o, d, tn, tf, slow, 0.05, progress=progress, threads=2)
+    assert len(seen) == 3 and all(t == caller for t, _ in seen)
+    assert all(0 <= f <= 1 for _, f in seen)
+    # The tiles stopped at their next step: a whole march samples 80 steps in each tile.
+    assert len(calls) < 60
+
+
+def test_an_error_in_one_tile_reaches_the_caller(monkeypatch):
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    o, d, tn, tf = _rays(500)
+
+    def bad(p):
+        if (p[:, 0] > 0.9).any():
+            raise FloatingPointError("sampler failed")
+        return _ball(p)
+    with pytest.raises(FloatingPointError, match="sampler failed"):
+        march(o, d, tn, tf, bad, 0.05, threads=2)
