@@ -31,6 +31,9 @@ def solid_angle(tri, idx, x):
     return 2.0 * np.arctan2(num, den)
 
 
+_PAIRS = 1 << 17
+
+
 def winding_number(tri, points, exclude=None, exact_below=2048):
     """Generalized winding number of the mesh at points (k, 3).
 
@@ -46,7 +49,9 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     out = np.zeros(x.shape[0])
     ex = np.full(x.shape[0], -1) if exclude is None else np.asarray(exclude)
     if m <= exact_below:
-        step = max(1, 2_000_000 // m)
+        # Chunks of about 128k point-triangle pairs: the sum's dozen temporaries then stay
+        # in cache (at 2M pairs they did not, and it ran 3.6x slower).
+        step = max(1, _PAIRS // m)
         ids = np.arange(m)
 
         def exact(i):
@@ -129,7 +134,8 @@ class WindingTree:
         return acc + np.bincount(pt, weights=om, minlength=k)
 
 
-_CLUSTER_ABOVE = 256  # faces: above, the sign's winding numbers use the tree (see _centroid_winding)
+_CLUSTER_ABOVE = 600  # faces: above, the sign's winding numbers use the tree (measured: exact sums cost
+# about 30 ns a point-triangle pair, the tree 15-55 us a point, so the exact sum wins below ~600)
 
 
 def _centroid_winding(tri):
@@ -140,7 +146,7 @@ def _centroid_winding(tri):
     gives the corner's solid-angle fraction, not 1/2."""
     m = len(tri)
     own = np.arange(m)
-    # Clustered (fast) winding numbers even for small meshes: these values only meet
+    # Clustered (fast) winding numbers above _CLUSTER_ABOVE faces: these values only meet
     # thresholds (|w| > 1/2 for the side, a change of 1/4 for a cut), and the dipole far
     # field stays well within those margins of the exact sum on real meshes (tested
     # against the exact sum; README's mesh section gives the figures).
