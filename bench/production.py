@@ -5,7 +5,8 @@
 Needs the bpy module (``pip install bpy==5.0.1``). The chess pawn on fire, framed by the same
 camera on both sides (core's automatic camera, given to Blender as a scene camera): core
 renders the frame (the whole render call timed; the field is built first and timed apart),
-once marching every pixel and once with adaptive pixels (``march.adaptive``), core bakes the
+marching every pixel, then with adaptive pixels (``march.adaptive``: its levels chosen by
+core, and two levels), core bakes the
 volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
 samples (timed, no denoising, transparent film). Prints a table with the times, their ratio
 and the mean |RGB| between each core image and Cycles'.
@@ -67,10 +68,11 @@ def main():
     render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)  # builds the field
     t_field = time.perf_counter() - t
     cores = {}  # mode -> (image, seconds: the whole render call, its field cached)
-    adaptive = {"tolerance": args.tolerance, "levels": 2}
-    for mode, ad in (("every pixel", None), (f"adaptive {args.tolerance:g}, 2 levels", adaptive)):
+    for ad in (None, {"tolerance": args.tolerance}, {"tolerance": args.tolerance, "levels": 2}):
         t = time.perf_counter()
         img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+        mode = "every pixel" if ad is None else (f"adaptive {args.tolerance:g}, {info['adaptive_levels']} levels"
+                                                 + ("" if "levels" in ad else " (auto)"))
         cores[mode] = (img, time.perf_counter() - t, info["pixels_marched"] / (args.width * args.height))
     t = time.perf_counter()
     bk = prepare(scene, cache=cache)

@@ -73,7 +73,8 @@ def run(name, scene, steps, skips=(False, True), adaptive=(), ref_step=0.25):
                 imgs[skip] = img
             e = img.astype(np.float64) - ref
             diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip and ad is None and False in imgs else ""
-            label = f"{ad['tolerance']:g}, {ad['levels']} levels" if ad else "no"
+            label = "no" if not ad else f"{ad['tolerance']:g}, {info['adaptive_levels']} levels" + (
+                "" if ad.get("levels") else " (auto)")
             print(f"| {st:g} | {'yes' if skip else 'no'} | {label} | {info['march_seconds']:.2f} | "
                   f"{info['pixels_marched'] / n:.3f} | {info['samples']} | {info['skipped']} | "
                   f"{np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
@@ -102,22 +103,24 @@ def main():
         print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
     steps = [0.5, 1.0, 2.0] if not args.quick else [1.0]
     img = {"width": args.size, "height": args.size}
-    run("default scene: fire on a dodecahedron", {"image": img}, steps)
+    adaptive = [{"tolerance": 0.02, "levels": 2}]
+    run("default scene: fire on a dodecahedron", {"image": img}, steps, adaptive=adaptive)
     if CTHEAD.exists():
         run("UNC CThead (bone, f >= 150.5), noise", {
             "source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
             "texture": {"preset": "noise"}, "image": img,
             "camera": {"position": [128, -420, 280], "target": [128, 128, 99], "up": [0, 0, 1], "fov": 40}},
-            steps)
+            steps, adaptive=adaptive)
     else:
         print(f"(skipping the CThead: {CTHEAD} not found)")
     if args.hd and PAWN.exists():
         hd = {"source": {"type": "mesh", "path": str(PAWN)}, "image": {"width": 1920, "height": 1080}}
-        adaptive = [{"tolerance": 0.02, "levels": 2}, {"tolerance": 0.05, "levels": 2}, {"tolerance": 0.02, "levels": 3}]
+        adaptive = [{"tolerance": 0.02}] + adaptive + [{"tolerance": 0.05, "levels": 2},
+                                                       {"tolerance": 0.02, "levels": 3}]
         run("chess pawn on fire, 1920 x 1080", hd, [1.0, 2.0], skips=(True,), adaptive=adaptive)
         # Fur asks for a 0.3-voxel step (its strands are thin): its reference is a third of that.
         run("chess pawn with fur, 1920 x 1080", {**hd, "texture": {"preset": "fur"}}, [0.3], skips=(True,),
-            adaptive=adaptive[:2], ref_step=0.1)
+            adaptive=adaptive[:3], ref_step=0.1)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20  # KiB on Linux
         print(f"\npeak memory of this process so far: {peak:.2f} GiB")
     if args.picture and CTHEAD.exists():

@@ -47,6 +47,9 @@ def _parser():
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
     r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
+    r.add_argument("--adaptive", type=float, metavar="TOLERANCE",
+                   help="adaptive pixels: interpolate pixels whose marched neighbours differ by at most this "
+                        "(RGBA, 0-1; 0.02 suits 1080p frames), march the rest")
     r.add_argument("--clip", metavar="SURFACE",
                    help="the texture applies on one side only: " + ", ".join(
                        f"{k}:{','.join(s.params)}" for k, s in CLIP_SHAPES.items() if s.distance is not None)
@@ -115,6 +118,9 @@ def _render(args):
         scene.setdefault("march", {})["step"] = args.step
     if args.no_skip:
         scene.setdefault("march", {})["skip"] = False
+    if args.adaptive is not None:
+        march = scene.setdefault("march", {})
+        march["adaptive"] = {**(march.get("adaptive") or {}), "tolerance": args.adaptive}
     if args.clip and args.clip_mesh:
         raise ValueError("give one of --clip and --clip-mesh, not both")
     clip = parse_clip(args.clip) if args.clip else {"type": "mesh", "path": args.clip_mesh} if args.clip_mesh else None
@@ -148,7 +154,8 @@ def _render(args):
 def _report(path, img, info, t):
     print(f"wrote {path}  {img.shape[1]}x{img.shape[0]}  in {time.perf_counter() - t:.2f} s "
           f"(field {info['field_seconds']:.2f} s, march {info['march_seconds']:.2f} s, "
-          f"{info['samples']} samples, {info['skipped']} skipped)", flush=True)
+          f"{info['samples']} samples, {info['skipped']} skipped"
+          + (f", {info['pixels_marched']} pixels marched" if info["adaptive_levels"] else "") + ")", flush=True)
 
 
 def _field(args):

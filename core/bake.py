@@ -40,9 +40,9 @@ import numpy as np
 from .fields import world_textures
 from .grid import gradient
 from .params import check
-from .render import later, medium
+from .render import finest_detail, later, medium
 from .schema import validate
-from .texture import LIGHT_PARAMS, finest_length, is_emissive, keeps_solid, move_bound
+from .texture import LIGHT_PARAMS, is_emissive, keeps_solid, move_bound
 
 LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
 CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1}
@@ -90,10 +90,7 @@ def bake_voxel(md, settings):
     the textures' finest lengths, divided by ``bake.detail``."""
     if settings["voxel_size"] > 0:
         return float(settings["voxel_size"])
-    texs = world_textures(md.s, md.field.unit)
-    finest = min([finest_length(t) for t in texs]
-                 + [0.5 * (md.r_outer - md.r_inner), float(md.field.grid.spacing.min())])
-    return finest / settings["detail"]
+    return finest_detail(md) / settings["detail"]
 
 
 def layout(md, settings):

@@ -56,6 +56,17 @@ def camera_rays(camera, width, height, pixels=None):
     return np.ascontiguousarray(org.reshape(-1, 3)), np.ascontiguousarray(dirs.reshape(-1, 3))
 
 
+def pixel_size(camera, height, lo, hi):
+    """The world length one pixel spans at the corner of the box [lo, hi] farthest from the
+    camera: the smallest any length in the box shows on screen."""
+    if camera.get("type", "perspective") == "orthographic":
+        return float(camera.get("size", 2.0)) / height
+    pos = np.asarray(camera["position"], dtype=np.float64)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    far = float(np.linalg.norm(corners - pos, axis=1).max())
+    return 2.0 * np.tan(np.radians(float(camera.get("fov", 40.0))) / 2) * far / height
+
+
 def auto_camera(lo, hi):
     """A perspective camera framing the box [lo, hi] from the front, right and above."""
     c = (lo + hi) / 2

@@ -273,13 +273,16 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         w = wc[t] - 0.5 * side
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
-        # Near an open rim (w_t more than 0.1 from any k + 1/2; nested closed parts give
-        # 3/2 and are fine) the triangle's own solid angle seen from a voxel a few cells
-        # out is well short of 1/2 and nothing closes the surface to make up for it, so
-        # there every band voxel asks, except those on the surface
-        # itself (within 1e-3 cells), where w is undefined.
+        # Near an open rim (w_t off every k + 1/2; nested closed parts give 3/2 and are
+        # fine) the triangle's own solid angle seen from a voxel a few cells out is well
+        # short of 1/2 and nothing closes the surface to make up for it, so there every band
+        # voxel asks, except those on the surface itself (within 1e-3 cells), where w is
+        # undefined. A face near another part's rim sees w_t off k + 1/2 too, if less (1.47
+        # in a soup of boxes and strays): the exact sums (small meshes) are told apart from a
+        # clean surface at 1e-3; the tree's far field errs by up to a few hundredths, so its
+        # values are held to 0.1.
         odd = cut[t]
-        rim = np.abs(wc % 1.0 - 0.5) > 0.1
+        rim = np.abs(wc % 1.0 - 0.5) > (0.1 if len(tri) > _CLUSTER_ABOVE else 1e-3)
         ask = (odd & (dist <= 2.0 * grid.spacing[0])) | (rim[t] & (dist > 1e-3 * grid.spacing[0]))
         if ask.any():
             w[ask] = winding_number(tri, p[ask], exact_below=_CLUSTER_ABOVE)

@@ -10,8 +10,10 @@ others are marched, all of a level's in one run (so a level costs one march, wha
 size). So every interpolated pixel lies within the range of neighbours that agree to
 ``tolerance``, and edges, silhouettes and fine structure that show at the lattice are
 marched at full resolution. What the lattice cannot see is a feature narrower than s
-pixels lying wholly between its pixels: choose L so that the texture's finest detail spans
-more than 2**L pixels (at 1920 x 1080 a voxel often spans ten or more).
+pixels lying wholly between its pixels: choose L so that the scene's finest detail spans
+at least 2**L pixels, which ``levels`` 0 (the default) does by itself (``auto_levels``): at
+1920 x 1080 a voxel often spans ten pixels or more, at 256 x 256 about one, and then every
+pixel is marched.
 """
 from __future__ import annotations
 
@@ -19,9 +21,11 @@ import numpy as np
 
 from .params import Param, check
 
+MAX_LEVELS = 6
 ADAPTIVE_PARAMS = {
     "tolerance": Param(0.0, 0, 1, doc="largest RGBA difference between neighbours that are interpolated; 0: off"),
-    "levels": Param(2, 1, 6, doc="the first lattice marches every 2**levels-th pixel of each row and column"),
+    "levels": Param(0, 0, MAX_LEVELS, doc="the first lattice marches every 2**levels-th pixel of each row and "
+                                          "column; 0: as the scene's finest detail on screen allows (auto_levels)"),
 }
 
 
@@ -33,9 +37,19 @@ def check_adaptive(spec, where="march.adaptive"):
         raise ValueError(f"{where} must be an object with keys {sorted(ADAPTIVE_PARAMS)} (or none), got {spec!r}")
     out = check(ADAPTIVE_PARAMS, spec, where)
     if int(out["levels"]) != out["levels"]:
-        raise ValueError(f"{where}: 'levels' must be a whole number from 1 to 6, got {out['levels']!r}")
+        raise ValueError(f"{where}: 'levels' must be a whole number from 0 to {MAX_LEVELS}, got {out['levels']!r}")
     out["levels"] = int(out["levels"])
     return out
+
+
+def auto_levels(detail_pixels):
+    """Levels whose first lattice (every 2**L-th pixel) is no coarser than the scene's finest
+    detail as it shows on screen (``detail_pixels``, at the farthest the object reaches): the
+    criterion a bake's voxels meet (``core.bake``), on the screen. floor(log2 of it); 0
+    (every pixel marched) below two pixels."""
+    if not np.isfinite(detail_pixels) or detail_pixels < 2:
+        return 0
+    return int(min(MAX_LEVELS, np.floor(np.log2(detail_pixels))))
 
 
 def _halving(s):

@@ -15,11 +15,11 @@ from . import animation, control
 from .cache import FieldCache, fingerprint
 from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
 from .grid import gradient as field_gradient, swept_minimum
-from .march import auto_camera, camera_rays, march, ray_box
+from .march import auto_camera, camera_rays, march, pixel_size, ray_box
 from .noise import pixel_jitter
-from .pixels import check_adaptive, refine
+from .pixels import auto_levels, check_adaptive, refine
 from .schema import validate
-from .texture import displacement_bound, displacement_box, make_sampler, surface_reach
+from .texture import displacement_bound, displacement_box, finest_length, make_sampler, surface_reach
 
 
 class Cancelled(Exception):
@@ -148,6 +148,14 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None)
                   FIELD_SHARE if built else 0.0)
 
 
+def finest_detail(md):
+    """The shortest length a medium's image or bake must resolve: the textures' finest
+    lengths (``core.texture.finest_length``), half the soft region's width and the field's voxel."""
+    texs = world_textures(md.s, md.field.unit)
+    return min([finest_length(t) for t in texs]
+               + [0.5 * (md.r_outer - md.r_inner), float(md.field.grid.spacing.min())])
+
+
 def render(scene, field=None, frame=None, cache=None, progress=None):
     """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
 
@@ -182,8 +190,11 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
 
     t1 = time.perf_counter()
     adaptive = check_adaptive(m.get("adaptive"))
+    levels = 0
     if adaptive["tolerance"] > 0:
-        img, marched = refine(march_pixels, W, H, adaptive["tolerance"], adaptive["levels"])
+        levels = adaptive["levels"] or auto_levels(finest_detail(md) / pixel_size(cam, H, lo, hi))
+    if levels:
+        img, marched = refine(march_pixels, W, H, adaptive["tolerance"], levels)
     else:
         img, marched = march_pixels(None).reshape(H, W, 4), W * H
     t_march = time.perf_counter() - t1
@@ -196,7 +207,8 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         a = img[..., 3:4]
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
     info = {"field_seconds": md.t_field, "march_seconds": t_march, "samples": stats["samples"],
-            "skipped": stats["skipped"], "steps": stats["steps"], "pixels_marched": marched, "grid": grid.shape,
+            "skipped": stats["skipped"], "steps": stats["steps"], "pixels_marched": marched,
+            "adaptive_levels": levels, "grid": grid.shape,
             "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
             "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
     return img.astype(np.float32), info

@@ -24,8 +24,10 @@
       "light": {"direction": [-0.4, -0.6, 0.7], "ambient": 0.25, "normals": "density"},
                  # normals: "density" (-grad D, 3 more evaluations per lit sample) or "field"
       "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},   # null: transparent
-      "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001},     # step: world units
+      "march": {"step": null, "skip": true, "jitter": true, "epsilon": 0.001,     # step: world units
                  # (or "step_voxels"; default: the texture's own, about one voxel)
+                "adaptive": {"tolerance": 0.02, "levels": 0}},   # adaptive pixels (core.pixels):
+                 # interpolate where marched neighbours agree to tolerance; absent or 0: every pixel
       "bake": {"voxel_size": 0, "detail": 1, "memory": 0},   # a baked volume's voxels (core.bake):
                  # 0: the texture's finest length over detail; memory: GiB allowed (0: 3/4 of free)
       "seed": 0,

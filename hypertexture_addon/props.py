@@ -122,12 +122,13 @@ class HypertextureSettings(bpy.types.PropertyGroup):
         max=ADAPTIVE_PARAMS["tolerance"].hi, precision=3,
         description="March a coarse lattice of pixels, then only pixels whose neighbours differ by more than "
                     "this (RGBA); the others are interpolated. 0: march every pixel. 0.02 renders a 1080p "
-                    "fire frame about three times faster, its error unchanged")
+                    "fire frame two to three times faster, its error unchanged")
     adaptive_levels: IntProperty(
         name="Levels", default=ADAPTIVE_PARAMS["levels"].default, min=ADAPTIVE_PARAMS["levels"].lo,
         max=ADAPTIVE_PARAMS["levels"].hi,
         description="The first lattice marches every 2^levels-th pixel; detail narrower than that many "
-                    "pixels between its pixels can be missed")
+                    "pixels between its pixels can be missed. 0: as many as the scene's finest detail spans "
+                    "pixels (at 256 x 256 usually none, at 1080p one or two)")
     transparent: BoolProperty(name="Transparent", default=True, description="No background colour (alpha)")
     # Output
     image_name: StringProperty(name="Image", default="Hypertexture")

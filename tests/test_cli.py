@@ -43,3 +43,8 @@ def test_default_render_writes_a_png(tmp_path):
     r = run("render", "--preset", "nope", "--out", str(tmp_path / "x.png"))
     assert r.returncode == 2 and "unknown preset" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.png").exists()
+    r = run("render", "--adaptive", "2", "--out", str(tmp_path / "x.png"))
+    assert r.returncode == 2 and "march.adaptive: 'tolerance' must lie in [0, 1]" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
+    r = run("render", "--size", "48", "40", "--adaptive", "0.02", "--out", str(out))
+    assert r.returncode == 0, r.stderr

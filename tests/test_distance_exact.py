@@ -51,6 +51,27 @@ def test_float32_isotropic_path_is_bitwise_exact(rng, h):
     assert np.array_equal(ours, np.sqrt(sq) * np.float32(h))
 
 
+@pytest.mark.parametrize("spacing", [(2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1.0, 3.0, 1.0)])
+def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing):
+    """Squared spacings that are integer multiples of one unit (2:1:1, decimals): the float32
+    envelopes give the exact integer squared distances in that unit."""
+    from core.distance.exact import edt, integer_weights
+    mask = rng.random((30, 40, 50)) < 0.01
+    k, unit = integer_weights(spacing, mask.shape)
+    assert np.allclose(k * unit ** 2, np.square(spacing))
+    ours = edt(mask, spacing)
+    sq = np.round(ndi.distance_transform_edt(~mask, sampling=spacing) ** 2 / unit ** 2).astype(np.float32)
+    assert np.array_equal(ours, np.sqrt(sq) * np.float32(unit))
+
+
+def test_integer_weights_are_refused_where_float32_would_round():
+    from core.distance.exact import integer_weights
+    assert integer_weights((1.5, 3.2, 3.2), (93, 64, 64)) is None    # 4 k n**2 reaches 2**24
+    assert integer_weights((1, 1, 1), (2100, 8, 8)) is None           # too long an axis
+    assert integer_weights((1.0, 1.0, np.pi), (8, 8, 8)) is None      # no small common unit
+    assert integer_weights((1, 1, 1), (8, 8, 8))[0].tolist() == [1, 1, 1]
+
+
 def test_exact_on_the_cthead_matches_scipy():
     g = read_nrrd(dataset("volumes", "unc_cthead_8bit.nhdr"))
     mask = segment(g.values, 150.5)

@@ -278,6 +278,23 @@ def _wrong_signs(v, f, h, band):
     return int(np.count_nonzero((d[sure] < 0) != (np.abs(w[sure]) > 0.5))), int(sure.sum())
 
 
+def _soup(seed, boxes=8, strays=12):
+    """Overlapping boxes, every triangle with its own vertices, and large stray triangles."""
+    rng = np.random.default_rng(seed)
+    parts = [box_mesh(rng.uniform(0.3, 2.0, 3), rng.uniform(-1, 1, 3)) for _ in range(boxes)]
+    tris = np.concatenate([v[f] for v, f in parts] + [rng.uniform(-2, 2, (strays, 3, 3))])
+    return tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_soup_signs_follow_the_exact_winding_number(seed):
+    """Stray triangles' open rims shift the winding number near faces that are not rims
+    themselves (their centroids see 1.47 or 1.57, not 1.5): such faces must ask too."""
+    v, f = _soup(seed)
+    bad, total = _wrong_signs(v, f, 0.08, 0.4)
+    assert total > 10_000 and bad == 0
+
+
 @pytest.mark.parametrize("solid", ["box", "l_prism", "tetrahedron"])
 def test_sign_does_not_depend_on_how_vertices_are_shared(solid):
     """Unwelded sharp solids (the L-prism gave 1.1 % wrong signs when edges were keyed by

@@ -6,7 +6,7 @@ import pytest
 
 import core.march as march_module
 from core.march import march
-from core.pixels import refine
+from core.pixels import auto_levels, refine
 from core.render import Cancelled
 from core.scene import render, validate
 
@@ -80,9 +80,21 @@ def test_adaptive_render_is_close_to_the_full_one_and_marches_fewer_pixels():
     assert np.array_equal(off, full)
 
 
+def test_auto_levels_keep_the_lattice_within_the_finest_detail():
+    assert [auto_levels(x) for x in (np.nan, 0.5, 1.99, 2.0, 3.9, 5.2, 1e6)] == [0, 0, 0, 1, 1, 2, 6]
+    # At 256 x 256 a voxel of the default scene spans about a pixel: every pixel is marched.
+    small, info = render({**SCENE, "image": {"width": 256, "height": 256},
+                          "march": {"adaptive": {"tolerance": 0.02}}})
+    assert info["adaptive_levels"] == 0 and info["pixels_marched"] == 256 * 256
+    assert np.array_equal(small, render({**SCENE, "image": {"width": 256, "height": 256}})[0])
+    _, big = render({**SCENE, "image": {"width": 1024, "height": 1024}, "march": {"adaptive": {"tolerance": 0.02}}})
+    assert big["adaptive_levels"] >= 1 and big["pixels_marched"] < 0.5 * 1024 ** 2
+
+
 @pytest.mark.parametrize("spec, words", [({"tolerance": 2}, "march.adaptive: 'tolerance' must lie in"),
                                          ({"levels": 9}, "march.adaptive: 'levels' must lie in"),
                                          ({"levels": 1.5}, "march.adaptive: 'levels' must be a whole"),
+                                         ({"levels": -1}, "march.adaptive: 'levels' must lie in"),
                                          ({"tol": 0.1}, "march.adaptive must be an object"),
                                          (0.1, "march.adaptive must be an object")])
 def test_bad_adaptive_settings_are_refused_by_name(spec, words):

@@ -48,17 +48,15 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
     for q in range(n):
         gq = g[q + 1]
         s = (gq - gf[at]) / (w2x2 * ((q + 1) - top))
-        pop = s <= zf[at]
-        if pop.any():
-            ii = np.flatnonzero(pop)
-            while ii.size:
-                t = bf[at[ii]]
-                top[ii] = t
-                a_ii = rowL[t] + ii
-                at[ii] = a_ii
-                si = (gq[ii] - gf[a_ii]) / (w2x2 * ((q + 1) - t))
-                s[ii] = si
-                ii = ii[si <= zf[a_ii]]
+        ii = np.flatnonzero(s <= zf[at])
+        while ii.size:
+            t = bf[at[ii]]
+            top[ii] = t
+            a_ii = rowL[t] + ii
+            at[ii] = a_ii
+            si = (gq[ii] - gf[a_ii]) / (w2x2 * ((q + 1) - t))
+            s[ii] = si
+            ii = ii[si <= zf[a_ii]]
         below[q + 1] = top
         z[q + 1] = s
         top[:] = q + 1
@@ -66,15 +64,13 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
     to_inf = dst.dtype != np.float64
     ff = f.ravel()
     for p in range(n - 1, -1, -1):
-        back = p <= zf[at]
-        if back.any():
-            ii = np.flatnonzero(back)
-            while ii.size:
-                t = bf[at[ii]]
-                top[ii] = t
-                a_ii = rowL[t] + ii
-                at[ii] = a_ii
-                ii = ii[p <= zf[a_ii]]
+        ii = np.flatnonzero(p <= zf[at])
+        while ii.size:
+            t = bf[at[ii]]
+            top[ii] = t
+            a_ii = rowL[t] + ii
+            at[ii] = a_ii
+            ii = ii[p <= zf[a_ii]]
         d = ((p + 1) - top).astype(work)
         d *= d
         d *= w2
@@ -138,8 +134,9 @@ def envelope_pass(f, axis, w, work=np.float64):
     map_chunks(chunk, range(0, a, rows))
 
 
-def _row_squared(sites, wx, dtype):
-    """Squared distance along x to the nearest site of the row, in ``dtype``.
+def _row_squared(sites, wx2, dtype):
+    """Squared distance along x (weight ``wx2``, the squared spacing) to the nearest site of
+    the row, in ``dtype``.
 
     float64 marks "no site" with ``_BIG``, float32 with inf. Chunked over z for cache.
     """
@@ -151,8 +148,9 @@ def _row_squared(sites, wx, dtype):
     def rows(z0):
         blk = f[z0:z0 + step]
         d = _row_index_distance(sites[z0:z0 + step], far)
-        np.multiply(d, dtype(wx), out=blk, casting="unsafe")
+        np.multiply(d, dtype(1), out=blk, casting="unsafe")
         np.multiply(blk, blk, out=blk)
+        blk *= dtype(wx2)  # integer weights stay exact: the square first, then the weight
         blk[d >= far] = none
 
     map_chunks(rows, range(0, sites.shape[0], step))
@@ -165,38 +163,65 @@ def edt_squared(sites, spacing):
     ``spacing`` is (z, y, x). Voxels with no site anywhere get ``inf``. float64 throughout.
     """
     wz, wy, wx = (float(s) for s in spacing)
-    f = _row_squared(sites, wx, np.float64)
+    f = _row_squared(sites, wx * wx, np.float64)
     envelope_pass(f, 1, wy)
     envelope_pass(f, 0, wz)
     f[f >= _BIG * 0.5] = np.inf
     return f
 
 
+def integer_weights(spacing, shape, max_denominator=64):
+    """Integer weights k (z, y, x) and a length u with spacing**2 = k u**2, when float32
+    envelopes are exact for them; else None.
+
+    In units of u every squared distance is an integer sum of k_i d_i**2, which float32 holds
+    exactly below 2**24, and along an axis of weight k and n voxels a parabola intersection
+    is a ratio of such integers with a denominator at most 2 k n: a non-integer one lies at
+    least 1/(2 k n) from every integer, more than float32's rounding of it (2n 2**-24 within
+    the line) when 4 k n**2 < 2**24. Then no voxel is assigned another parabola than in exact
+    arithmetic (``edt``). Equal spacing gives k = 1; 2 : 1 : 1 gives (4, 1, 1).
+    """
+    sq = np.asarray(spacing, dtype=np.float64) ** 2
+    r = sq / sq.min()
+    n = np.asarray(shape, dtype=np.float64)
+    for den in range(1, max_denominator + 1):
+        k = np.round(r * den)
+        if np.all(np.abs(r * den - k) <= 1e-9 * k):
+            break
+    else:
+        return None
+    if (k * (n - 1) ** 2).sum() >= 2.0 ** 24 or (4 * k * n ** 2).max() >= 2.0 ** 24:
+        return None
+    return k, float(np.min(spacing)) / np.sqrt(den)
+
+
 def edt(sites, spacing):
     """Exact Euclidean distance (float32) to the nearest True voxel of ``sites``; inf if none.
 
     Between passes the squared distances are held in float32, and each envelope is
-    computed in float64: about 4 bytes per voxel plus bounded chunks. With equal spacing
-    on all axes the work is in voxel units, where every squared distance is an integer
-    below 2**24 (axes up to 2300 voxels), which float32 holds exactly; the envelopes then run
-    in float32 too and the result is scaled once at the end. A parabola intersection is a
+    computed in float64: about 4 bytes per voxel plus bounded chunks. When the squared
+    spacings are small integer multiples of one unit (equal spacing, 2 : 1 : 1, ...;
+    ``integer_weights``) the work is in that unit, where every squared distance is an
+    integer below 2**24, which float32 holds exactly; the envelopes then run in float32 too
+    (twice as fast) and the result is scaled once at the end. A parabola intersection is a
     ratio of such integers, correctly rounded: an integer one is exact, and a non-integer
-    one lies at least 1/(2n) from every integer, far beyond float32's rounding there, so no
-    voxel is assigned a different parabola than in exact arithmetic (the tests compare with
-    SciPy bit for bit on squared distances).
+    one lies farther from every integer than float32's rounding moves it, so no voxel is
+    assigned a different parabola than in exact arithmetic (the tests compare with SciPy
+    bit for bit on squared distances).
     """
     sp = [float(s) for s in spacing]
-    iso = sp[0] == sp[1] == sp[2] and max(sites.shape) <= 2300
-    if iso:
-        f = _row_squared(sites, 1.0, np.float32)
-        envelope_pass(f, 1, 1.0, np.float32)
-        envelope_pass(f, 0, 1.0, np.float32)
+    ints = integer_weights(sp, sites.shape)
+    if ints is not None:
+        (kz, ky, kx), unit = ints
+        f = _row_squared(sites, kx, np.float32)
+        envelope_pass(f, 1, np.sqrt(ky), np.float32)
+        envelope_pass(f, 0, np.sqrt(kz), np.float32)
         np.sqrt(f, out=f)
-        if sp[0] != 1.0:
-            f *= np.float32(sp[0])
+        if unit != 1.0:
+            f *= np.float32(unit)
         return f
     wz, wy, wx = sp
-    f = _row_squared(sites, wx, np.float32)
+    f = _row_squared(sites, wx * wx, np.float32)
     envelope_pass(f, 1, wy)
     envelope_pass(f, 0, wz)
     return np.sqrt(f, out=f)
