@@ -18,9 +18,9 @@ distance to the triangles themselves, only where the hypertexture can reach:
   angle-weighted pseudonormal of q's face, edge or vertex (Baerentzen & Aanaes 2005).
   For a closed mesh w_t = 1/2 and this is the pseudonormal sign; for open meshes it is
   the winding number's answer. Where the nearest triangle is cut by another part (self-
-  intersections, overlapping objects: its vertices and centroid disagree), w is
-  evaluated at the voxel itself. Since |w| is used, a mesh whose faces all point inwards
-  gives the same field.
+  intersections, overlapping objects: points near its corners or edge midpoints and its
+  centroid disagree), w is evaluated at the voxel itself. Since |w| is used, a mesh
+  whose faces all point inwards gives the same field.
 * **Beyond the band** a voxel takes the sign of its nearest band voxel (city-block
   propagation, exact in integers) and the magnitude ``band``, which is a lower bound of
   its true distance (safe for sphere tracing).
@@ -99,6 +99,27 @@ def weld(v, f):
     """
     _, inv = np.unique(v, axis=0, return_inverse=True)
     return inv.reshape(-1)[f]
+
+
+def connected_parts(f):
+    """The connected part of each face of ``f`` (indexed by position, ``weld``), labelled
+    0, 1, ...: labels hooked to the smallest label across every edge, with pointer
+    jumping, until stable."""
+    a, b = f.ravel(), np.roll(f, -1, axis=1).ravel()
+    label = np.arange(int(f.max()) + 1 if f.size else 0)
+    while True:
+        low = np.minimum(label[a], label[b])
+        new = label.copy()
+        np.minimum.at(new, label[a], low)
+        np.minimum.at(new, label[b], low)
+        while True:  # every label to its root
+            nxt = new[new]
+            if np.array_equal(nxt, new):
+                break
+            new = nxt
+        if np.array_equal(new, label):
+            return np.unique(label[f[:, 0]], return_inverse=True)[1].reshape(-1)
+        label = new
 
 
 def snap(v, tolerance):
@@ -262,14 +283,15 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     if signed:
         if progress is not None:
             progress(0.9)
-        fn, en, vn = _pseudonormals(v, weld(v, f), tri)
+        fw = weld(v, f)
+        fn, en, vn = _pseudonormals(v, fw, tri)
         N = np.where((region == 0)[:, None], fn[t], 0.0)
         e = (region >= 1) & (region <= 3)
         N[e] = en[t[e], region[e] - 1]
         c = region >= 4
         N[c] = vn[t[c], region[c] - 4]
         side = np.sign(np.einsum("ij,ij->i", toward, N))
-        wc, cut = _centroid_winding(tri)
+        wc, cut = _centroid_winding(tri, connected_parts(fw))
         w = wc[t] - 0.5 * side
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.

@@ -286,6 +286,28 @@ def _soup(seed, boxes=8, strays=12):
     return tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3)
 
 
+def test_connected_parts_counts_by_position():
+    from core.mesh import connected_parts, weld
+    v, f = box_mesh()
+    assert np.array_equal(connected_parts(weld(v, f)), np.zeros(12))
+    assert np.array_equal(connected_parts(weld(*_unwelded(v, f))), np.zeros(12))  # an STL's own vertices
+    two = combine([(v, f), (v + 5.0, f)])
+    assert np.array_equal(connected_parts(weld(*two)), np.repeat([0, 1], 12))
+    sv, sf = icosphere(2, 1.0)
+    assert np.unique(connected_parts(weld(*combine([two, (sv, sf)])))).size == 3
+
+
+def test_a_part_resting_slightly_inside_another_keeps_its_signs():
+    """A sphere whose bottom pole sinks 0.01 into a box (the pawn's head in its neck): the
+    pole's fan is cut near its corner while every centroid sees a clean 1/2, and voxels
+    in the box just under the pole have the sphere as their nearest part."""
+    sv, sf = icosphere(2, 1.0)
+    bv, bf = box_mesh((4.0, 4.0, 2.01), (0.0, 0.0, -1.995))  # top at z = -0.99
+    v, f = combine([(sv, sf), (bv, bf)])
+    bad, total = _wrong_signs(v, f, 0.05, 0.3)
+    assert total > 10_000 and bad == 0
+
+
 @pytest.mark.parametrize("seed", [3, 4])
 def test_soup_signs_follow_the_exact_winding_number(seed):
     """Stray triangles' open rims shift the winding number near faces that are not rims
