@@ -36,45 +36,49 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
     n, L = f.shape[0] - 1, f.shape[1]
     w2 = work(w * w)
     w2x2 = work(2.0 * w * w)
-    ar = np.arange(L)
     g, z, below = _buffers(scratch, n + 1, L, work)
     g[0] = np.inf
     np.add(f[1:], w2 * np.arange(n, dtype=np.float64)[:, None] ** 2, out=g[1:])
     z[0] = np.nan
     rowL = np.arange(n + 1, dtype=np.intp) * L
     gf, zf, bf = g.ravel(), z.ravel(), below.ravel()
-    top = np.zeros(L, dtype=np.int16)  # row of each line's top parabola
-    at = ar.copy()  # its flat index, top * L + line
     for q in range(n):
-        gq = g[q + 1]
-        s = (gq - gf[at]) / (w2x2 * ((q + 1) - top))
-        ii = np.flatnonzero(s <= zf[at])
+        # Each line's top is the parabola pushed last (row q), so the first test reads
+        # whole rows; only lines that pop follow their links.
+        gq, s = g[q + 1], z[q + 1]
+        np.subtract(gq, g[q], out=s)
+        s /= w2x2
+        below[q + 1] = q
+        ii = np.flatnonzero(s <= z[q])
+        at = rowL[q] + ii
         while ii.size:
-            t = bf[at[ii]]
-            top[ii] = t
-            a_ii = rowL[t] + ii
-            at[ii] = a_ii
-            si = (gq[ii] - gf[a_ii]) / (w2x2 * ((q + 1) - t))
+            t = bf[at]
+            below[q + 1, ii] = t
+            at = rowL[t] + ii
+            si = (gq[ii] - gf[at]) / (w2x2 * ((q + 1) - t))
             s[ii] = si
-            ii = ii[si <= zf[a_ii]]
-        below[q + 1] = top
-        z[q + 1] = s
-        top[:] = q + 1
-        np.add(ar, (q + 1) * L, out=at)
-    to_inf = dst.dtype != np.float64
+            keep = si <= zf[at]
+            ii, at = ii[keep], at[keep]
+    # Read back from the top: each line's top parabola (row), its boundary and its value at
+    # the apex, kept apart so that only lines that pop read the logs.
+    top = np.full(L, n, dtype=np.int16)
+    ztop, ftop = z[n].copy(), f[n].copy()
     ff = f.ravel()
+    to_inf = dst.dtype != np.float64
     for p in range(n - 1, -1, -1):
-        ii = np.flatnonzero(p <= zf[at])
+        ii = np.flatnonzero(p <= ztop)
         while ii.size:
-            t = bf[at[ii]]
+            t = bf[rowL[top[ii]] + ii]
             top[ii] = t
-            a_ii = rowL[t] + ii
-            at[ii] = a_ii
-            ii = ii[p <= zf[a_ii]]
+            at = rowL[t] + ii
+            ftop[ii] = ff[at]
+            zi = zf[at]
+            ztop[ii] = zi
+            ii = ii[p <= zi]
         d = ((p + 1) - top).astype(work)
         d *= d
         d *= w2
-        d += ff[at]
+        d += ftop
         if to_inf:
             d[d >= _BIG * 0.5] = np.inf
         dst[p] = d.reshape(dst.shape[1:])
