@@ -77,22 +77,52 @@ class Grid:
         Points outside the box of voxel centres get ``outside``. Returns float64 with the
         shape of ``points`` minus its last axis.
         """
-        idx = self.world_to_index(points)
-        flat = idx.reshape(-1, 3)
-        out = trilinear(self.values, flat, outside)
-        return out.reshape(idx.shape[:-1])
+        inside, base, t = self._cells(points)
+        v = self.values.reshape(-1)
+        dz, dy, dx = np.where(np.array(self.values.shape) > 1, _strides(self.values.shape), 0)
+        tz, ty, tx = t
+        c00 = v.take(base) * (1 - tx) + v.take(base + dx) * tx
+        c01 = v.take(base + dy) * (1 - tx) + v.take(base + dy + dx) * tx
+        c10 = v.take(base + dz) * (1 - tx) + v.take(base + dz + dx) * tx
+        c11 = v.take(base + dz + dy) * (1 - tx) + v.take(base + dz + dy + dx) * tx
+        c0 = c00 * (1 - ty) + c01 * ty
+        c1 = c10 * (1 - ty) + c11 * ty
+        out = np.where(inside, c0 * (1 - tz) + c1 * tz, outside)
+        return out.reshape(np.shape(points)[:-1])
 
     def corner(self, points, outside=np.nan):
         """``values`` at the lowest corner of each world point's cell (the voxel trilinear
         interpolation there starts from): one lookup instead of eight, for bounds that hold
         at every corner of the cell. Points outside the box of voxel centres get ``outside``."""
-        idx = self.world_to_index(points).reshape(-1, 3)
-        shape = np.array(self.values.shape)
-        inside = np.all((idx >= 0) & (idx <= shape - 1), axis=1)
-        base = np.minimum(np.floor(idx[inside]).astype(np.intp), np.maximum(shape - 2, 0))
-        out = np.full(len(idx), outside, dtype=np.float64)
-        out[inside] = self.values.reshape(-1).take(base @ _strides(shape))
+        inside, base, _ = self._cells(points, fractions=False)
+        out = np.where(inside, self.values.reshape(-1).take(base), outside)
         return out.reshape(np.shape(points)[:-1])
+
+    def _cells(self, points, fractions=True):
+        """Where world points fall: (inside the box of voxel centres, flat index of the
+        lowest corner of each point's cell, the (z, y, x) fractions within it or None).
+
+        Per axis, without gathering the points inside: a point outside (or NaN) is clamped
+        onto the grid, so its corner is a valid index and its fractions finite, and only
+        ``inside`` tells it apart. On the far face a point interpolates inside the last cell.
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        shape = self.values.shape
+        inside = np.ones(len(p), dtype=bool)
+        base = np.zeros(len(p), dtype=np.intp)
+        t = [None] * 3
+        for g, stride in enumerate(_strides(shape)):  # grid axis g is world axis 2 - g
+            i = (p[:, 2 - g] - self.origin[g]) / self.spacing[g]
+            on = np.fmin(np.fmax(i, 0.0), shape[g] - 1.0)  # NaN -> 0
+            inside &= on == i
+            cell = np.minimum(np.floor(on), max(shape[g] - 2, 0))
+            if fractions:
+                t[g] = on - cell
+            cell = cell.astype(np.intp)
+            if stride != 1:
+                cell *= stride
+            base += cell
+        return inside, base, (t if fractions else None)
 
 
 def _strides(shape):
@@ -112,6 +142,22 @@ def gradient(grid, points):
     return g
 
 
+def axis_lipschitz(grid, planes=16):
+    """Per world axis (x, y, z): the largest |difference| of neighbouring voxels' values
+    over their spacing. Along each axis the trilinear field is piecewise linear with slopes
+    that mix those differences, so it changes no faster (an exact distance gives 1). Read
+    ``planes`` planes at a time; float32 differences round by at most 2**-24, so the
+    bounds are widened by 1e-6."""
+    v = grid.values
+    worst = np.zeros(3)
+    for s in range(0, v.shape[0], planes):
+        block = v[s:s + planes + 1]  # one plane of overlap for the first axis
+        for g in range(3):
+            if block.shape[g] > 1:
+                worst[g] = max(worst[g], float(np.abs(np.diff(block, axis=g)).max()))
+    return (worst / grid.spacing * (1 + 1e-6))[::-1].copy()
+
+
 def resample(grid, voxel, chunk=1 << 20):
     """``grid`` on cubic voxels of size ``voxel`` over the same box of voxel centres
     (trilinear; an anisotropic scan becomes isotropic). Returns a float32 Grid."""
@@ -127,36 +173,6 @@ def resample(grid, voxel, chunk=1 << 20):
         idx = np.stack(np.unravel_index(np.arange(i, min(i + chunk, out.size)), shape), axis=1)
         out[i:i + chunk] = grid.sample(lo + idx[:, ::-1] * voxel, outside=background)
     return Grid(out.reshape(shape), np.full(3, float(voxel)), lo[::-1].copy())
-
-
-def trilinear(values, idx, outside=np.nan):
-    """Trilinear interpolation of a 3-D array at continuous (z, y, x) indices, shape (n, 3)."""
-    v = np.asarray(values)
-    shape = np.array(v.shape)
-    idx = np.asarray(idx, dtype=np.float64)
-    inside = np.all((idx >= 0) & (idx <= shape - 1), axis=1)
-    out = np.full(idx.shape[0], outside, dtype=np.float64)
-    if not inside.any():
-        return out
-    q = idx[inside]
-    # Clamp the base corner so points on the far face interpolate inside the last cell.
-    base = np.minimum(np.floor(q).astype(np.intp), np.maximum(shape - 2, 0))
-    t = q - base
-    # The eight corners as offsets into the flat array (one gather each, not a 3-D index);
-    # an axis of one voxel has no second corner.
-    stride = _strides(shape)
-    dz, dy, dx = np.where(shape > 1, stride, 0)
-    i000 = base @ stride
-    flat = v.reshape(-1)
-    tz, ty, tx = t.T
-    c00 = flat.take(i000) * (1 - tx) + flat.take(i000 + dx) * tx
-    c01 = flat.take(i000 + dy) * (1 - tx) + flat.take(i000 + dy + dx) * tx
-    c10 = flat.take(i000 + dz) * (1 - tx) + flat.take(i000 + dz + dx) * tx
-    c11 = flat.take(i000 + dz + dy) * (1 - tx) + flat.take(i000 + dz + dy + dx) * tx
-    c0 = c00 * (1 - ty) + c01 * ty
-    c1 = c10 * (1 - ty) + c11 * ty
-    out[inside] = c0 * (1 - tz) + c1 * tz
-    return out
 
 
 def _window_min_axis(a, axis, n):

@@ -24,7 +24,8 @@ from .parallel import THREADS
 
 def camera_rays(camera, width, height, pixels=None):
     """Ray origins and unit directions (H*W, 3), row 0 at the top of the image; with
-    ``pixels`` (row-major indices) only those pixels' rays, in that order."""
+    ``pixels`` (row-major indices) only those pixels' rays, in that order. A perspective
+    camera's origins are one point broadcast (read-only)."""
     pos = np.asarray(camera["position"], dtype=np.float64)
     target = np.asarray(camera["target"], dtype=np.float64)
     up = np.asarray(camera.get("up", (0.0, 0.0, 1.0)), dtype=np.float64)
@@ -47,13 +48,13 @@ def camera_rays(camera, width, height, pixels=None):
     if camera.get("type", "perspective") == "orthographic":
         half = float(camera.get("size", 2.0)) / 2
         org = pos + (xs[..., None] * half * aspect) * right + (ys[..., None] * half) * true_up
-        dirs = np.broadcast_to(fwd, org.shape)
-    else:
-        t = np.tan(np.radians(float(camera.get("fov", 40.0))) / 2)
-        dirs = fwd + (xs[..., None] * t * aspect) * right + (ys[..., None] * t) * true_up
-        dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
-        org = np.broadcast_to(pos, dirs.shape)
-    return np.ascontiguousarray(org.reshape(-1, 3)), np.ascontiguousarray(dirs.reshape(-1, 3))
+        org = np.ascontiguousarray(org.reshape(-1, 3))
+        return org, np.ascontiguousarray(np.broadcast_to(fwd, org.shape))
+    t = np.tan(np.radians(float(camera.get("fov", 40.0))) / 2)
+    dirs = fwd + (xs[..., None] * t * aspect) * right + (ys[..., None] * t) * true_up
+    dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
+    dirs = np.ascontiguousarray(dirs.reshape(-1, 3))
+    return np.broadcast_to(pos, dirs.shape), dirs  # one eye: ``march`` keeps it once
 
 
 def pixel_size(camera, height, lo, hi):
@@ -169,56 +170,89 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
 def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, max_steps, progress):
     """``march`` on one thread: all live rays advance one step per round.
 
-    A ray whose last sample had density asks ``skip`` nothing: the medium is at most a step
-    away, so the bound could not jump it (it would be sampled all the same)."""
+    The live rays' state is kept packed (one row per live ray): each round works on it
+    without gathering, and rays that leave (past the box's exit, opaque, or at the inner
+    surface) are written out and their rows refilled from the end. Rays that share one origin (a
+    perspective camera's broadcast) keep it once. A ray whose last sample had density asks
+    ``skip`` nothing: the medium is at most a step away, so the bound could not jump it (it
+    would be sampled all the same)."""
     n = origins.shape[0]
-    rgb = np.zeros((n, 3))
-    alpha = np.zeros(n)
-    live = np.flatnonzero(t_near < t_far)
-    k = np.zeros(n)  # sample index along each ray
-    near = np.zeros(n, dtype=bool)  # its last sample had density
+    out = np.zeros((n, 4))
     stats = {"samples": 0, "skipped": 0, "steps": 0}
+    shared = n > 0 and origins.strides[0] == 0
+    ids = np.flatnonzero(t_near < t_far)
+    o = origins[:1] if shared else origins[ids]
+    d, tn, tf, jj = dirs[ids], t_near[ids], t_far[ids], j[ids]
+    kk = np.zeros(ids.size)  # sample index along each ray
+    near = np.zeros(ids.size, dtype=bool)  # its last sample had density
+    rgb, alpha = np.zeros((ids.size, 3)), np.zeros(ids.size)
     lim = 1.0 - epsilon
-    total = max(live.size, 1)
-    while live.size and stats["steps"] < max_steps:
+    total = max(ids.size, 1)
+
+    def leave(gone):  # rays at packed positions ``gone`` (ascending) are done: write them out
+        nonlocal ids, o, d, tn, tf, jj, kk, near, rgb, alpha, t
+        out[ids[gone], :3] = rgb[gone]
+        out[ids[gone], 3] = alpha[gone]
+        # Rays are independent, so their order does not matter: the staying rays at the end
+        # fill the holes, and the cost follows the rays that leave, not those that stay.
+        m = ids.size - gone.size
+        tail = np.ones(gone.size, dtype=bool)
+        tail[gone[gone >= m] - m] = False
+        holes, fill = gone[gone < m], m + np.flatnonzero(tail)
+        packed = [ids, d, tn, tf, jj, kk, near, rgb, alpha, t] + ([] if shared else [o])
+        for a in packed:
+            a[holes] = a[fill]
+        ids, d, tn, tf, jj, kk, near, rgb, alpha, t = (a[:m] for a in packed[:10])
+        if not shared:
+            o = o[:m]
+
+    while ids.size and stats["steps"] < max_steps:
         stats["steps"] += 1
         if progress is not None:
-            progress(1.0 - live.size / total)
-        t = t_near[live] + (k[live] + j[live]) * step
-        inside = t < t_far[live]
-        if not inside.all():
-            live, t = live[inside], t[inside]
-            if not live.size:
+            progress(1.0 - ids.size / total)
+        t = tn + (kk + jj) * step
+        past = np.flatnonzero(~(t < tf))
+        if past.size:
+            leave(past)
+            if not ids.size:
                 break
-        p = origins[live] + t[:, None] * dirs[live]
-        now = live
+        p = o + t[:, None] * d
+        now = None  # the rays sampled this round (None: all)
         if skip is not None:
-            ask = np.flatnonzero(~near[live])
+            ask = np.flatnonzero(~near)
             jump = np.floor(skip(p[ask]) / step) if ask.size else np.zeros(0)
             far = jump >= 1
             if far.any():  # these rays move on whole steps and are sampled next round
-                k[live[ask[far]]] += jump[far]
+                kk[ask[far]] += jump[far]
                 stats["skipped"] += int(jump[far].sum())
-                keep = np.ones(live.size, dtype=bool)
-                keep[ask[far]] = False
-                now, p = live[keep], p[keep]
-        if not now.size:
-            continue
-        stats["samples"] += now.size
-        out = sample(p)
-        D, c = out[0], out[1]
-        ext = out[2] if len(out) > 2 else sigma * D  # layered textures bring their own opacity
+                now = np.ones(ids.size, dtype=bool)
+                now[ask[far]] = False
+                now = np.flatnonzero(now)
+                if not now.size:
+                    continue
+                p = p[now]
+        stats["samples"] += p.shape[0]
+        res = sample(p)
+        D, c = res[0], res[1]
+        ext = res[2] if len(res) > 2 else sigma * D  # layered textures bring their own opacity
         a = 1.0 - np.exp(-ext * step)
         solid = D >= 1.0  # the inner surface: opaque
         a = np.where(solid, 1.0, a)
-        w = (1.0 - alpha[now]) * a
-        rgb[now] += w[:, None] * c
-        alpha[now] += w
-        k[now] += 1
-        near[now] = D > 0
-        finished = solid | (alpha[now] >= lim)
+        rows = slice(None) if now is None else now
+        kk[rows] += 1
+        near[rows] = D > 0
+        # Only samples with opacity add anything (w = 0 adds 0): composite those alone.
+        hit = np.flatnonzero(a > 0)
+        if not hit.size:
+            continue
+        at = hit if now is None else now[hit]
+        w = (1.0 - alpha[at]) * a[hit]
+        rgb[at] += w[:, None] * c[hit]
+        alpha[at] += w
+        finished = solid[hit] | (alpha[at] >= lim)
         if finished.any():
-            gone = np.zeros(n, dtype=bool)
-            gone[now[finished]] = True
-            live = live[~gone[live]]
-    return np.concatenate([rgb, alpha[:, None]], axis=1), stats
+            leave(at[finished])
+    if ids.size:  # stopped by max_steps
+        out[ids, :3] = rgb
+        out[ids, 3] = alpha
+    return out, stats

@@ -49,13 +49,18 @@ def permutation(seed=0):
     return out
 
 
-def _split(x):
-    """Lattice cell (mod 256, as array indices) and fraction, from float64 coordinates."""
-    xi = np.floor(x)
-    frac = x - xi
-    if np.abs(xi).max(initial=0.0) < 2.0 ** 52:  # exact as integers: wrap with a mask
-        return xi.astype(np.intp) & 255, frac
-    return np.mod(xi, 256.0).astype(np.intp), frac
+def _lattice(c, dtype):
+    """Lattice cells (mod 256, as array indices) and fractions (in ``dtype``) of float64
+    coordinates ``c`` (3, n), axis-major so each axis is one contiguous row."""
+    cell = np.floor(c)
+    frac = (c - cell).astype(dtype, copy=False)
+    if np.abs(cell).max(initial=0.0) < 2.0 ** 52:  # exact as integers: wrap with a mask
+        idx = cell.astype(np.intp)
+        idx &= 255
+        return idx, frac
+    return np.mod(cell, 256.0).astype(np.intp), frac
+
+
 @lru_cache(maxsize=64)
 def _gradient_tables(seed, dtype):
     """For each permutation entry, its gradient's (x, y, z): one gather per corner and axis."""
@@ -67,19 +72,32 @@ def _gradient_tables(seed, dtype):
     return out
 
 
-def noise(points, seed=0, dtype=np.float64):
-    """Improved Perlin noise at points (..., 3); zero on the integer lattice; period 256."""
+def _check_points(points):
     p = np.asarray(points, dtype=np.float64)
     if p.shape[-1] != 3:
         raise ValueError(f"points must have shape (..., 3), got {p.shape}")
+    return p
+
+
+def _rows(p):
+    """Points (..., 3) as axis-major rows (3, n): the lattice work reads each axis contiguously."""
+    return np.ascontiguousarray(p.reshape(-1, 3).T)
+
+
+def noise(points, seed=0, dtype=np.float64):
+    """Improved Perlin noise at points (..., 3); zero on the integer lattice; period 256."""
+    p = _check_points(points)
+    return _noise_rows(_rows(p), seed, dtype).reshape(p.shape[:-1])
+
+
+def _noise_rows(c, seed, dtype):
+    """``noise`` at axis-major coordinates ``c`` (3, n), float64: returns (n,)."""
     dtype = np.dtype(dtype).type
     perm = permutation(seed)
     gx, gy, gz = _gradient_tables(int(seed or 0), dtype)
-    shape = p.shape[:-1]
-    p = p.reshape(-1, 3)  # 1-D work arrays (a single point too): gathers write into them
-    (X, x), (Y, y), (Z, z) = (_split(p[:, i]) for i in range(3))
-    x, y, z = (c.astype(dtype, copy=False) for c in (x, y, z))
-    u, v, w = (c * c * c * (c * (c * 6 - 15) + 10) for c in (x, y, z))
+    (X, Y, Z), f = _lattice(c, dtype)
+    x, y, z = f
+    u, v, w = f * f * f * (f * (f * 6 - 15) + 10)
     take = perm.take  # a gather by ready indices, the fastest NumPy has
     A = take(X) + Y
     B = take(X + 1) + Y
@@ -102,22 +120,23 @@ def noise(points, seed=0, dtype=np.float64):
         b += a
         return b
 
-    one = dtype(1)
-    x1, y1, z1 = x - one, y - one, z - one
-    n = lerp(w,
-             lerp(v, lerp(u, grad(AA, x, y, z), grad(BA, x1, y, z)),
-                  lerp(u, grad(AB, x, y1, z), grad(BB, x1, y1, z))),
-             lerp(v, lerp(u, grad(AA + 1, x, y, z1), grad(BA + 1, x1, y, z1)),
-                  lerp(u, grad(AB + 1, x, y1, z1), grad(BB + 1, x1, y1, z1))))
-    return n.reshape(shape)
+    x1, y1, z1 = f - dtype(1)
+    return lerp(w,
+                lerp(v, lerp(u, grad(AA, x, y, z), grad(BA, x1, y, z)),
+                     lerp(u, grad(AB, x, y1, z), grad(BB, x1, y1, z))),
+                lerp(v, lerp(u, grad(AA + 1, x, y, z1), grad(BA + 1, x1, y, z1)),
+                     lerp(u, grad(AB + 1, x, y1, z1), grad(BB + 1, x1, y1, z1))))
 
 
+@lru_cache(maxsize=256)
 def _octave_offset(seed, i):
     """A fixed offset per octave, so octaves (period 256 / 2**i) do not line up."""
     if i == 0:
-        return np.zeros(3)
-    rng = np.random.default_rng([int(seed or 0), i])
-    return rng.uniform(0, 256, 3)
+        out = np.zeros(3)
+    else:
+        out = np.random.default_rng([int(seed or 0), i]).uniform(0, 256, 3)
+    out.setflags(write=False)
+    return out
 
 
 def _check_octaves(octaves):
@@ -127,21 +146,37 @@ def _check_octaves(octaves):
     return o
 
 
-def _octave_sum(points, octaves, seed, dtype, absolute):
-    """Sum over octaves of noise(2**i p)/2**i (|.| if ``absolute``); fractional last octave."""
+def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total=None):
+    """Sum over octaves of noise(2**i p)/2**i (|.| if ``absolute``: ``turbulence``, else
+    ``fractal``); a fractional last octave is weighted by its fraction.
+
+    Only octaves ``start`` to ``stop`` (None: the last), added to ``total`` (a sum of the
+    octaves before ``start``, updated in place), so a sum taken in parts is the whole one,
+    bit for bit."""
     o = _check_octaves(octaves)
-    p = np.asarray(points, dtype=np.float64)
-    total = np.zeros(p.shape[:-1], dtype=dtype)
+    p = _check_points(points)
+    rows = _rows(p)
     n_full = int(np.floor(o))
     frac = o - n_full
-    for i in range(n_full + (1 if frac > 0 else 0)):
+    count = n_full + (1 if frac > 0 else 0)
+    total = np.zeros(rows.shape[1], dtype=dtype) if total is None else total.reshape(-1)
+    for i in range(start, count if stop is None else min(stop, count)):
         s = 2.0 ** i
-        n = noise(p * s + _octave_offset(seed, i), seed, dtype)
+        n = _noise_rows(rows * s + _octave_offset(seed, i)[:, None], seed, dtype)
         if absolute:
             n = np.abs(n)
         weight = 1.0 if i < n_full else frac  # a fractional octave fades in: no popping
         total += (weight / s) * n
-    return total
+    return total.reshape(p.shape[:-1])
+
+
+def octave_peak(octaves, start=0):
+    """A bound on |sum of octaves ``start`` onwards| of turbulence or fractal noise:
+    NOISE_PEAK times the sum of their weights 1/2**i (a fractional last octave's scaled)."""
+    o = _check_octaves(octaves)
+    n_full = int(np.floor(o))
+    weights = [1.0] * n_full + ([o - n_full] if o > n_full else [])
+    return NOISE_PEAK * sum(w / 2.0 ** i for i, w in enumerate(weights) if i >= start)
 
 
 def turbulence(points, octaves=4, seed=0, dtype=np.float64):
@@ -149,12 +184,12 @@ def turbulence(points, octaves=4, seed=0, dtype=np.float64):
 
     A fractional ``octaves`` blends the last octave in, so animating it does not pop.
     """
-    return _octave_sum(points, octaves, seed, dtype, absolute=True)
+    return octave_sum(points, octaves, seed, dtype, absolute=True)
 
 
 def fractal(points, octaves=4, seed=0, dtype=np.float64):
     """Fractal noise: sum_i noise(2^i p) / 2^i (signed), as turbulence without abs."""
-    return _octave_sum(points, octaves, seed, dtype, absolute=False)
+    return octave_sum(points, octaves, seed, dtype, absolute=False)
 
 
 def bozo(points, seed=0, bands=(-0.15, 0.15)):

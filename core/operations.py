@@ -13,6 +13,9 @@ scale to world units), its stage, its evaluation and what it means for the rende
   from the surface up to which it reads the distance field directly (fur's filaments).
   ``finest(st)``: the voxel size that resolves what it makes (a baked volume's voxels).
   ``solid(st)``: whether D = 1 stays 1 (a bake leaves the hidden depths unevaluated).
+* ``split(st, q, ctx, first)``, for a position step: the step in two parts (see
+  ``_warp_split``), so a sampler can drop points the rest cannot bring into the object.
+  ``keeps_zero``, for a density step: D = 0 stays 0 (then such a drop is exact).
 
 ``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
 chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
@@ -26,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dmf
-from .noise import NOISE_PEAK, fractal, hash01, noise, turbulence
+from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
 from .params import Param
 
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -48,6 +51,8 @@ class Op:
     exact: object = lambda st: 0.0
     finest: object = lambda st: np.inf
     solid: object = lambda st: True
+    split: object = None
+    keeps_zero: bool = False
     doc: str = ""
     shared: tuple = field(default=())  # parameters a preset override sets on every such step
 
@@ -95,19 +100,52 @@ def _warp_finest(st):
     return per / top if top > 0 and st["amplitude"] > 0 else np.inf
 
 
+def _warp_lookups(st, p, ctx):
+    """Per warped axis, the points its noise is looked up at (decorrelated axes and steps)."""
+    return {c: p * st["frequency"] + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * ctx.index) for c in _warp_axes(st)}
+
+
 def _warp(st, p, ctx):
     a = st["amplitude"] * st["sign"]
     out = p.copy()
-    for c in _warp_axes(st):
-        q = p * st["frequency"] + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * ctx.index)  # decorrelate
+    for c, q in _warp_lookups(st, p, ctx).items():
         if st["kind"] == "noise":
             n = noise(q, ctx.seed, np.float32)
-        elif st["kind"] == "turbulence":
-            n = turbulence(q, st["octaves"], ctx.seed, np.float32)
         else:
-            n = fractal(q, st["octaves"], ctx.seed, np.float32)
+            n = octave_sum(q, st["octaves"], ctx.seed, np.float32, st["kind"] == "turbulence")
         out[:, c] += a * n
     return out
+
+
+SUM_MARGIN = 1e-5  # float32 rounding of an octave sum, far above its worst case (about 1e-6)
+
+
+def _warp_split(st, p, ctx, first):
+    """A turbulence or fractal warp in two parts: its first ``first`` octaves now, the rest
+    where asked. Returns (q so far, lo, hi, finish): the whole warp's q lies in q so far +
+    [lo, hi] (per-axis world offsets, bounding the rest's octaves), and ``finish(rows)``
+    gives it at those rows, bit for bit what ``_warp`` gives. None if nothing would be left."""
+    if st["kind"] == "noise" or np.ceil(st["octaves"]) <= first:
+        return None
+    a = st["amplitude"] * st["sign"]
+    absolute = st["kind"] == "turbulence"
+    lookups = _warp_lookups(st, p, ctx)
+    sums = {c: octave_sum(q, st["octaves"], ctx.seed, np.float32, absolute, stop=first) for c, q in lookups.items()}
+    out = p.copy()
+    lo, hi = np.zeros(3), np.zeros(3)
+    rest = octave_peak(st["octaves"], first) + SUM_MARGIN
+    for c, s in sums.items():
+        out[:, c] += a * s
+        ends = a * np.array([-SUM_MARGIN if absolute else -rest, rest])  # turbulence's rest is >= 0
+        lo[c], hi[c] = ends.min(), ends.max()
+
+    def finish(rows):
+        q = p[rows]
+        for c, look in lookups.items():
+            q[:, c] += a * octave_sum(look[rows], st["octaves"], ctx.seed, np.float32, absolute, start=first,
+                                       total=sums[c][rows])
+        return q
+    return out, lo, hi, finish
 
 
 register(Op("warp", {
@@ -117,7 +155,7 @@ register(Op("warp", {
     "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in"),
     "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
     "sign": Param(1.0, -1, 1),
-}, "position", _warp, box=_warp_box,
+}, "position", _warp, box=_warp_box, split=_warp_split,
     bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1), finest=_warp_finest,
     shared=("frequency", "amplitude", "octaves"),
     doc="noise (Fig. 4a), turbulence (fire, 4d) or fractal noise (4c) added to p; one axis: melting (4b)"))
@@ -126,7 +164,8 @@ register(Op("warp", {
 # ---- density shaping: bias, gain (eqs. 4-5), Schlick's forms, a scale ---------------------
 
 def _shaping(name, key, fn, doc):
-    register(Op(name, {key: Param(lo=0, hi=1)}, "density", lambda st, D, ctx: fn(st[key], D), doc=doc))
+    register(Op(name, {key: Param(lo=0, hi=1)}, "density", lambda st, D, ctx: fn(st[key], D), keeps_zero=True,
+                doc=doc))
 
 
 _shaping("bias", "b", dmf.bias, "D^(ln b / ln 1/2), eq. 4")
@@ -134,7 +173,7 @@ _shaping("gain", "g", dmf.gain, "two bias curves, eq. 5")
 _shaping("schlick_bias", "a", dmf.schlick_bias, "Schlick's rational bias")
 _shaping("schlick_gain", "a", dmf.schlick_gain, "Schlick's rational gain")
 register(Op("scale", {"k": Param(lo=0, hi=1e6)}, "density",
-            lambda st, D, ctx: np.clip(D * st["k"], 0.0, 1.0), solid=lambda st: st["k"] >= 1,
+            lambda st, D, ctx: np.clip(D * st["k"], 0.0, 1.0), solid=lambda st: st["k"] >= 1, keeps_zero=True,
             doc="D times k, clamped"))
 
 
@@ -151,7 +190,7 @@ register(Op("sine", {
     "depth": Param(0.5, 0, 1),
     "phase": Param(0.0, -1e6, 1e6, doc="in turns: 0.25 makes it a cosine"),
 }, "density", _sine, finest=lambda st: 0.25 / st["frequency"] if st["frequency"] > 0 else np.inf,
-    solid=lambda st: st["depth"] == 0, doc="bands: D *= 1 - depth (1 - sin) / 2"))
+    solid=lambda st: st["depth"] == 0, keeps_zero=True, doc="bands: D *= 1 - depth (1 - sin) / 2"))
 
 
 # ---- curled fur (Fig. 4e) -------------------------------------------------------------------

@@ -89,9 +89,16 @@ def refine(march_pixels, width, height, tolerance, levels=2):
             new = img[dy::s, dx::s]
             views = [img[dy + oy::s, dx + ox::s] for oy, ox in nbrs]
             ny, nx = min(v.shape[0] for v in views), min(v.shape[1] for v in views)
-            vals = np.stack([v[:ny, :nx] for v in views])
-            agree = np.all(vals.max(axis=0) - vals.min(axis=0) <= tolerance, axis=-1)
-            new[:ny, :nx][agree] = vals.mean(axis=0)[agree]
+            views = [v[:ny, :nx] for v in views]
+            hi, lo, total = views[0].copy(), views[0].copy(), views[0].copy()
+            for v in views[1:]:  # in order, as a mean over a stack would add them
+                np.maximum(hi, v, out=hi)
+                np.minimum(lo, v, out=lo)
+                total += v
+            hi -= lo
+            agree = np.all(hi <= tolerance, axis=-1)
+            total /= len(views)
+            new[:ny, :nx][agree] = total[agree]
             march_here = np.ones(new.shape[:2], dtype=bool)
             march_here[:ny, :nx] = ~agree
             r, c = np.nonzero(march_here)

@@ -14,7 +14,7 @@ import numpy as np
 from . import animation, control
 from .cache import FieldCache, fingerprint
 from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
-from .grid import gradient as field_gradient, swept_minimum
+from .grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
 from .march import auto_camera, camera_rays, march, pixel_size, ray_box
 from .noise import pixel_jitter
 from .pixels import auto_levels, check_adaptive, refine
@@ -70,18 +70,28 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
     nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
     corners of p's cell: G at one of them (the lowest, one lookup) bounds the jump, and
     t <= G(corner) - |h| - r_outer is safe. Density steps that read d at p itself and reach ``reach_out`` beyond
-    the surface (fur) need d(p) < reach_out: subtracting it too keeps the jump safe.
+    the surface (fur) need d(p) < reach_out: subtracting it too keeps the jump safe. The
+    grid of G minus all that is kept in float32, rounded down, so a query is one lookup.
     """
     grid = field.grid
     key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
     slack = float(np.linalg.norm(grid.spacing))
+    below = r_outer + slack + reach_out
+
+    def bound():  # G - below on the voxels, rounded down to float32 (so still a lower bound)
+        if key not in field.memo:
+            field.memo[key] = swept_minimum(grid, key[0], key[1])
+        G = field.memo[key]
+        c = np.float32(below)
+        if c < below:
+            c = np.nextafter(c, np.float32(np.inf))
+        return Grid(np.nextafter(G.values - c, np.float32(-np.inf)), G.spacing, G.origin)
 
     def skip(p):
         with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
-            if key not in field.memo:
-                field.memo[key] = swept_minimum(grid, key[0], key[1])
-        d = field.memo[key].corner(p)
-        return np.where(np.isnan(d), 0.0, d - r_outer - slack - reach_out)
+            if (key, below) not in field.memo:
+                field.memo[(key, below)] = bound()
+        return field.memo[(key, below)].corner(p, outside=0.0)
     return skip
 
 
@@ -132,8 +142,13 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None)
     light = light if light is not None else s.get("light")
     normal_step = 0.5 * h if (light or {}).get("normals", "density") == "density" else None
 
+    with _MEMO_LOCK:
+        if "lipschitz" not in field.memo:
+            field.memo["lipschitz"] = axis_lipschitz(grid)
+    lip = field.memo["lipschitz"]
+
     def sampler(t):
-        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step)
+        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip)
 
     def sigma(t):
         return t["opacity"] / (r_outer - r_inner)

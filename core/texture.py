@@ -188,13 +188,37 @@ class _Lookups:
         return self._fns[key](self.p[mask][within])
 
 
-def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None):
+SPLIT_OCTAVES = 2  # a last warp's octaves evaluated before points it cannot reach are dropped
+
+
+def _finish_reachable(parts, look, lip, r_outer):
+    """A split warp's (``Op.split``) q, finished only where its remaining octaves could bring
+    it within r_outer: returns (q, d), d = inf at the points left unfinished (D = 0 there,
+    exactly: see ``make_sampler``)."""
+    q, lo, hi, finish = parts
+    reach = look.distance(q + (lo + hi) / 2) - float(lip @ (hi - lo)) / 2  # the least d the rest can give
+    rest = np.flatnonzero(~(reach >= r_outer + 1e-9 * (1 + abs(r_outer))))  # NaN: finish there
+    d = np.full(len(q), np.inf)
+    if rest.size:
+        q[rest] = finish(rest)
+        d[rest] = look.distance(q[rest])
+    return q, d
+
+
+def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None, lipschitz=None):
     """The sample function for ``march``: p -> (density, shaded rgb), for a checked texture.
 
     ``distance(points)`` gives the object's signed distance (NaN outside its grid);
-    ``gradient(points)`` its gradient. Lit colour models shade with the normal -grad D of
-    the density itself (forward differences of step ``normal_step``, three more density
-    evaluations per sample), so displaced, banded or furred surfaces light as they look;
+    ``gradient(points)`` its gradient. ``lipschitz``, if given, bounds how fast
+    ``distance`` changes along each world axis (x, y, z): |d(q + t e_i) - d(q)| <= L_i |t|.
+    Then a chain whose last position step can be split (a turbulence or fractal warp,
+    ``SPLIT_OCTAVES`` octaves first) and whose density steps keep D = 0 drops every point
+    whose warp, whatever its remaining octaves add, stays beyond r_outer: the rest lies in
+    a box [lo, hi], so d(q) >= d(q_mid) - sum_i L_i (hi_i - lo_i) / 2 over all of it, and
+    where that is >= r_outer, D = 0 exactly. Most samples in a fire's envelope end there.
+
+    Lit colour models shade with the normal -grad D of the density itself (forward
+    differences of step ``normal_step``, three more density evaluations per sample), so displaced, banded or furred surfaces light as they look;
     with ``normal_step=None``, or where D is flat (a plateau), the distance field's gradient
     at the displaced point stands in, and where that vanishes too the sample gets ambient
     light only (never NaN).
@@ -209,13 +233,24 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
     fur_length = max([st["length"] for st in chain if st["op"] == "fur"], default=0.0)
     moves = [(i, st) for i, st in enumerate(chain) if OPS[st["op"]].stage == "position"]
     shapes = [st for st in chain if OPS[st["op"]].stage == "density"]
+    split = (lipschitz is not None and moves and OPS[moves[-1][1]["op"]].split is not None
+             and all(OPS[st["op"]].keeps_zero for st in shapes))
+    last = len(moves) - 1 if split else None  # the move split, if any
+    lip = None if lipschitz is None else np.asarray(lipschitz, dtype=np.float64)
 
     def density(p):
         look = _Lookups(p, distance, gradient)
-        q = p
-        for i, st in moves:
-            q = OPS[st["op"]].evaluate(st, q, SimpleNamespace(seed=seed, index=i))
-        D = soft_object(look.distance(q), r_inner, r_outer)
+        q, d = p, None
+        for n_move, (i, st) in enumerate(moves):
+            ctx = SimpleNamespace(seed=seed, index=i)
+            parts = OPS[st["op"]].split(st, q, ctx, SPLIT_OCTAVES) if n_move == last else None
+            if parts is None:
+                q = OPS[st["op"]].evaluate(st, q, ctx)
+            else:
+                q, d = _finish_reachable(parts, look, lip, r_outer)
+        if d is None:
+            d = look.distance(q)
+        D = soft_object(d, r_inner, r_outer)
         ctx = SimpleNamespace(p=p, seed=seed, distance=look.distance, gradient=look.gradient)
         for st in shapes:
             D = OPS[st["op"]].evaluate(st, D, ctx)

@@ -141,3 +141,40 @@ def test_swept_minimum_against_a_plain_loop(lo, hi):
             best = min(best, v[tuple(c)] - np.abs(j - c).sum())
         ref[z, y, x] = best
     np.testing.assert_allclose(out, ref, atol=1e-6)
+
+
+def test_sampling_off_the_grid_nan_and_infinite_points_and_thin_axes(rng):
+    vals = rng.random((4, 1, 6)).astype(np.float32)  # one voxel thick in y
+    g = Grid(vals, spacing=(2.0, 1.0, 0.5), origin=(1.0, 2.0, 3.0))
+    lo, hi = g.bounds()
+    p = np.array([lo, hi, [np.nan, 2.0, 2.0], [np.inf, 2.0, 2.0], [-np.inf, 2.0, 2.0], lo - 1e-9, (lo + hi) / 2])
+    s, c = g.sample(p), g.corner(p, outside=-7.0)
+    assert s[0] == vals[0, 0, 0] and s[1] == vals[-1, 0, -1]  # the far corner interpolates in the last cell
+    assert np.isnan(s[2:6]).all() and np.all(c[2:6] == -7.0)
+    z, _, x = g.world_to_index(p[6])
+    assert c[6] == vals[int(z), 0, int(x)]
+    assert np.isclose(s[6], vals[1:3, 0, 2:4].mean())  # the centre of a cell in x and z
+
+
+def test_axis_lipschitz_bounds_the_trilinear_slope(rng):
+    from core.grid import axis_lipschitz
+    idx = np.indices((20, 21, 22)).astype(float)
+    spacing = np.array([0.5, 1.0, 2.0])  # (z, y, x)
+    world = idx * spacing[:, None, None, None]
+    dist = np.linalg.norm(world - world.mean(axis=(1, 2, 3), keepdims=True), axis=0) - 5.0
+    g = Grid(dist.astype(np.float32), spacing=spacing)
+    L = axis_lipschitz(g, planes=3)  # slabs smaller than the grid: their seams are counted too
+    assert np.all(L <= 1 + 1e-5) and np.all(L > 0.9)
+    step = np.zeros((7, 2, 2), np.float32)
+    step[3:] = 10.0  # the only jump falls between two slabs of 3 planes
+    assert np.allclose(axis_lipschitz(Grid(step, spacing=spacing), planes=3), [0, 0, 20], rtol=1e-5)
+    g3 = Grid((3 * dist).astype(np.float32), spacing=spacing)
+    assert np.allclose(axis_lipschitz(g3), 3 * L, rtol=1e-5)
+    # Along each axis the sampled field changes no faster than the bound says.
+    p = rng.uniform(*g.bounds(), (5000, 3))
+    for ax in range(3):
+        e = np.zeros(3)
+        e[ax] = 0.37
+        a, b = g.sample(p), g.sample(p + e)
+        ok = ~np.isnan(a + b)
+        assert np.all(np.abs(a - b)[ok] <= L[ax] * 0.37 + 1e-9)

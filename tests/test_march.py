@@ -188,3 +188,47 @@ def test_displacement_box_is_one_sided_for_turbulence_and_per_axis():
     for tex in (fire, validate_texture(noise), validate_texture(load("melting_fire")), validate_texture(load("fractal"))):
         lo, hi = displacement_box(tex)
         assert np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))) <= displacement_bound(tex) * (1 + 1e-12)
+
+
+
+def _one_ray(o, d, tn, tf, j, sample, step, sigma, epsilon):
+    """The march of one ray, a sample at a time: the oracle for the packed march."""
+    rgb, alpha, k = np.zeros(3), 0.0, 0
+    while True:
+        t = tn + (k + j) * step
+        if not t < tf:
+            return np.append(rgb, alpha)
+        D, c = (x[0] for x in sample((o + t * d)[None]))
+        a = 1.0 if D >= 1 else 1.0 - np.exp(-sigma * D * step)
+        w = (1.0 - alpha) * a
+        rgb, alpha, k = rgb + w * c, alpha + w, k + 1
+        if D >= 1 or alpha >= 1 - epsilon:
+            return np.append(rgb, alpha)
+
+
+def test_packed_march_matches_each_ray_marched_alone(rng):
+    """Rays that exit, turn opaque, reach the inner surface or miss, leaving in every order,
+    with and without empty-space skipping: each ray's result is its own march's."""
+    n = 300
+    o = np.column_stack([rng.uniform(-1.2, 1.2, (n, 2)), np.full(n, -3.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1)) + rng.normal(0, 0.05, (n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    tn, tf = rng.uniform(0.5, 2.0, n), rng.uniform(2.5, 6.0, n)
+    tn[:10] = tf[:10] + 1  # misses
+    j = rng.random(n)
+
+    def sample(p):
+        D = np.clip((1.0 - np.linalg.norm(p, axis=1)) / 0.4, 0, 1)  # D = 1 inside r = 0.6
+        return D, np.column_stack([D, 1 - D, 0.5 + 0 * D])
+
+    def skip(p):
+        return np.linalg.norm(p, axis=1) - 1.0  # the distance to the ball where D > 0
+
+    want = np.array([_one_ray(o[i], d[i], tn[i], tf[i], j[i], sample, 0.07, 3.0, 1e-3) for i in range(n)])
+    assert 0 < (want[:, 3] >= 1 - 1e-3).sum() < n - 10  # some rays end opaque, others exit
+    for sk in (None, skip):
+        got, _ = march(o, d, tn, tf, sample, 0.07, skip=sk, jitter=j, sigma=3.0, epsilon=1e-3, threads=1)
+        assert np.allclose(got, want, rtol=0, atol=1e-12)
+    shared, _ = march(np.broadcast_to(o[0], o.shape), d, tn, tf, sample, 0.07, skip=skip, jitter=j, sigma=3.0)
+    alone = [_one_ray(o[0], d[i], tn[i], tf[i], j[i], sample, 0.07, 3.0, 1e-3) for i in range(n)]
+    assert np.allclose(shared, alone, rtol=0, atol=1e-12)  # one origin for all, kept once

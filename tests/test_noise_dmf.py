@@ -135,3 +135,78 @@ def test_sine_control_and_phase():
     x = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.25, 0, 0]])
     D, _ = sample(x)
     np.testing.assert_allclose(D, [1.0, 0.0, 0.5], atol=1e-12)  # a cosine band: 1 at 0, 0 at 1/2
+
+
+@pytest.mark.parametrize("octaves", [3, 4.5, 6])
+@pytest.mark.parametrize("absolute", [True, False])
+def test_octave_sums_taken_in_parts_are_the_whole_bit_for_bit(rng, octaves, absolute):
+    from core.noise import octave_peak, octave_sum
+    p = rng.uniform(-40, 40, (2000, 3))
+    whole = octave_sum(p, octaves, 3, np.float32, absolute)
+    first = octave_sum(p, octaves, 3, np.float32, absolute, stop=2)
+    rest = octave_sum(p, octaves, 3, np.float32, absolute, start=2)
+    assert np.array_equal(octave_sum(p, octaves, 3, np.float32, absolute, start=2, total=first.copy()), whole)
+    assert np.abs(rest).max() <= octave_peak(octaves, 2)  # the bound a split warp uses
+    assert octave_peak(octaves) == pytest.approx(NOISE_PEAK * sum(min(1.0, octaves - i) / 2 ** i
+                                                                  for i in range(int(np.ceil(octaves)))))
+
+
+@pytest.mark.parametrize("kind,axes", [("turbulence", "z"), ("fractal", "xyz"), ("turbulence", "xyz")])
+def test_a_split_warp_finishes_as_the_whole_warp_inside_its_box(rng, kind, axes):
+    from types import SimpleNamespace
+    from core.operations import OPS
+    st = {"op": "warp", "kind": kind, "amplitude": 0.8, "frequency": 1.7, "octaves": 5, "axes": axes, "sign": -1.0}
+    ctx = SimpleNamespace(seed=2, index=1)
+    p = rng.uniform(-5, 5, (3000, 3))
+    whole = OPS["warp"].evaluate(st, p, ctx)
+    q, lo, hi, finish = OPS["warp"].split(st, p, ctx, 2)
+    rows = np.flatnonzero(rng.random(len(p)) < 0.4)
+    assert np.array_equal(finish(rows), whole[rows])
+    off = whole - q
+    assert np.all(off >= lo - 1e-12) and np.all(off <= hi + 1e-12)
+    assert np.all(hi - lo < np.array(OPS["warp"].box(st)[1]) - OPS["warp"].box(st)[0] + 1e-12)  # tighter than the whole
+    assert OPS["warp"].split({**st, "octaves": 2}, p, ctx, 2) is None  # nothing left to split off
+
+
+def _sphere_sampler(preset_chain, lipschitz, scale=1.0):
+    """A texture on a sphere of radius 2 whose distance is ``scale`` times the true one."""
+    from core.texture import make_sampler, validate_texture
+    tex = validate_texture({"chain": preset_chain, "colour": {"model": "ramp", "emission": 1.0,
+                                                              "stops": [[0, 0, 0, 0], [1, 1, 0.5, 0]]}})
+    dist = lambda p: scale * (np.linalg.norm(p, axis=1) - 2.0)  # noqa: E731
+    grad = lambda p: p / np.linalg.norm(p, axis=1, keepdims=True)  # noqa: E731
+    return make_sampler(tex, dist, grad, 0.0, 0.3, lipschitz=lipschitz)
+
+
+FIRE_CHAIN = [{"op": "warp", "kind": "turbulence", "amplitude": 1.5, "frequency": 1.3, "octaves": 4, "axes": "z",
+               "sign": -1.0}, {"op": "bias", "b": 0.35}]
+
+
+def test_dropping_points_the_rest_of_a_warp_cannot_reach_changes_no_density(rng, monkeypatch):
+    from core import texture
+    p = rng.uniform(-3, 3, (40000, 3)) + [0, 0, 2]  # much of it above the sphere, in the fire's reach
+    calls = []
+    real = texture.soft_object
+    monkeypatch.setattr(texture, "soft_object", lambda d, ri, ro: (calls.append(np.isinf(d).mean()), real(d, ri, ro))[1])
+    for scale in (1.0, 3.0):  # a distance changing 3x as fast needs its own bound
+        D0, c0 = _sphere_sampler(FIRE_CHAIN, None, scale)(p)
+        assert calls.pop() == 0  # without a bound nothing is dropped
+        D1, c1 = _sphere_sampler(FIRE_CHAIN, np.full(3, scale), scale)(p)
+        assert np.array_equal(D0, D1) and np.array_equal(c0, c1)
+        assert calls.pop() > 0.2  # and with one, many points are
+    # A bound that understates the field's slope drops points that the warp does reach.
+    D2, _ = _sphere_sampler(FIRE_CHAIN, np.full(3, 1.0), 3.0)(p)
+    D3, _ = _sphere_sampler(FIRE_CHAIN, None, 3.0)(p)
+    assert not np.array_equal(D2, D3)
+
+
+def test_chains_whose_density_steps_can_fill_zero_are_not_split(rng, monkeypatch):
+    """Fur fills D = 0 with filaments, whose samples would then see the unfinished warp."""
+    from core import texture
+    seen = []
+    real = texture.soft_object
+    monkeypatch.setattr(texture, "soft_object", lambda d, ri, ro: (seen.append(np.isinf(d).any()), real(d, ri, ro))[1])
+    p = rng.uniform(-3, 3, (5000, 3)) + [0, 0, 2]
+    _sphere_sampler(FIRE_CHAIN, np.ones(3))(p)
+    _sphere_sampler(FIRE_CHAIN[:1] + [{"op": "fur", "spacing": 0.3, "length": 0.5, "radius": 0.05}], np.ones(3))(p)
+    assert seen == [True, False]
