@@ -103,6 +103,17 @@ def ray_box(origins, dirs, lo, hi):
 PARALLEL_FROM = 1 << 15  # rays: below, one thread (on small arrays two threads mostly wait for the GIL)
 
 
+SAMPLE_CHUNK = 1 << 16  # points per sampler call: its temporaries (fur's normals: 4x that) stay bounded
+
+
+def _sampled(sample, p):
+    """``sample(p)`` a chunk at a time (samplers work point by point, so the values are the same)."""
+    if len(p) <= SAMPLE_CHUNK:
+        return sample(p)
+    parts = [sample(p[i:i + SAMPLE_CHUNK]) for i in range(0, len(p), SAMPLE_CHUNK)]
+    return tuple(np.concatenate(a) for a in zip(*parts))
+
+
 class _Stopped(Exception):
     """A tile's march told to stop because another tile's progress raised."""
 
@@ -232,7 +243,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, 
                     continue
                 p = p[now]
         stats["samples"] += p.shape[0]
-        res = sample(p)
+        res = _sampled(sample, p)
         D, c = res[0], res[1]
         ext = res[2] if len(res) > 2 else sigma * D  # layered textures bring their own opacity
         a = 1.0 - np.exp(-ext * step)

@@ -19,8 +19,10 @@ distance to the triangles themselves, only where the hypertexture can reach:
   For a closed mesh w_t = 1/2 and this is the pseudonormal sign; for open meshes it is
   the winding number's answer. Where the nearest triangle is cut by another part (self-
   intersections, overlapping objects: points near its corners or edge midpoints and its
-  centroid disagree), w is evaluated at the voxel itself. Since |w| is used, a mesh
-  whose faces all point inwards gives the same field.
+  centroid disagree), or near an open rim, w is evaluated at the voxel itself: the closed
+  parts' share exactly, by counting crossings along the lattice line through it, and only
+  the open faces by their solid angles. Since |w| is used, a mesh whose faces all point
+  inwards gives the same field.
 * **Beyond the band** a voxel takes the sign of its nearest band voxel (city-block
   propagation, exact in integers) and the magnitude ``band``, which is a lower bound of
   its true distance (safe for sphere tracing).
@@ -36,7 +38,7 @@ from .distance.exact import edt
 from .grid import Grid
 from .parallel import map_chunks
 from .triangles import Triangles, _closest, _pair_d2, check_mesh, unit
-from .winding import _CLUSTER_ABOVE, _centroid_winding, winding_number
+from .winding import _CLUSTER_ABOVE, _centroid_winding, lattice_winding, winding_number
 
 _FAR = np.float32(np.inf)
 
@@ -120,6 +122,25 @@ def connected_parts(f):
         if np.array_equal(new, label):
             return np.unique(label[f[:, 0]], return_inverse=True)[1].reshape(-1)
         label = new
+
+
+def closed_faces(f, part=None):
+    """Per face of ``f`` (vertices indexed by position, ``weld``): whether every directed
+    edge (a, b) of its connected part (``part``, from ``connected_parts``) is matched by as
+    many (b, a) in it. Such a part has no boundary, so its winding number is a whole number
+    everywhere off its surface."""
+    part = connected_parts(f) if part is None else part
+    a, b = f.ravel(), np.roll(f, -1, axis=1).ravel()
+    n = int(f.max()) + 1
+    key = np.concatenate([a * n + b, b * n + a])
+    balance = np.concatenate([np.ones(a.size, np.int64), -np.ones(a.size, np.int64)])
+    keys, inv = np.unique(key, return_inverse=True)
+    owed = np.zeros(keys.size, np.int64)
+    np.add.at(owed, inv.reshape(-1), balance)
+    rim_faces = np.flatnonzero(owed[inv.reshape(-1)[:a.size]] != 0) // 3  # faces with an unmatched edge
+    open_part = np.zeros(int(part.max()) + 1, dtype=bool)
+    open_part[part[rim_faces]] = True
+    return ~open_part[part]
 
 
 def snap(v, tolerance):
@@ -291,7 +312,8 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         c = region >= 4
         N[c] = vn[t[c], region[c] - 4]
         side = np.sign(np.einsum("ij,ij->i", toward, N))
-        wc, cut = _centroid_winding(tri, connected_parts(fw))
+        parts = connected_parts(fw)
+        wc, cut = _centroid_winding(tri, parts)
         w = wc[t] - 0.5 * side
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
@@ -307,7 +329,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         rim = np.abs(wc % 1.0 - 0.5) > (0.1 if len(tri) > _CLUSTER_ABOVE else 1e-3)
         ask = (odd & (dist <= 2.0 * grid.spacing[0])) | (rim[t] & (dist > 1e-3 * grid.spacing[0]))
         if ask.any():
-            w[ask] = winding_number(tri, p[ask], exact_below=_CLUSTER_ABOVE)
+            w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, flat[ask], p[ask])
         inside_band = np.abs(w) > 0.5
         seed_in = np.zeros(nvox, dtype=bool)
         seed_in[flat] = inside_band
@@ -317,6 +339,23 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         np.negative(out, out=out, where=inside)
     grid.values = out.reshape(shp)
     return grid
+
+
+def _voxel_winding(tri, v, f, closed, grid, flat, p):
+    """The generalized winding number at band voxels (``flat`` indices, world points ``p``)
+    that ask for their own.
+
+    The closed parts' share (``closed_faces``) is whole off their surfaces and is counted
+    exactly along lattice lines (``lattice_winding``); only the open faces' solid angles
+    are summed at each voxel. So a soup of boxes and stray sheets sums its few sheets, and
+    a mesh of closed parts that cut each other sums nothing."""
+    if not closed.any():
+        return winding_number(tri, p, exact_below=_CLUSTER_ABOVE)
+    corners = (tri.verts[closed] - grid.origin[::-1]) / grid.spacing[::-1]  # index units, (x, y, z)
+    w = lattice_winding(corners, grid.shape, np.stack(np.unravel_index(flat, grid.shape), axis=1))
+    if not closed.all():
+        w += winding_number(Triangles(v, f[~closed]), p, exact_below=_CLUSTER_ABOVE)
+    return w
 
 
 def voxelize(vertices, faces, voxel_size, padding, bounds=None, shape=None):

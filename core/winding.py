@@ -191,3 +191,73 @@ def _near_other_parts(tri, part):
     meets = np.all((lo[:, None] <= phi[None]) & (hi[:, None] >= plo[None]), axis=2)  # (m, parts)
     meets[np.arange(len(tri)), part] = False
     return meets.any(axis=1)
+
+
+_CANDIDATES = 1 << 21  # triangle-line pairs per chunk of the crossing scan
+
+
+def lattice_winding(corners, shape, zyx):
+    """Winding numbers of a closed surface (each directed edge matched by its reverse,
+    ``core.mesh.closed_faces``) at lattice points, exactly, by counting crossings.
+
+    ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z) of a grid of
+    ``shape`` (nz, ny, nx); ``zyx`` (k, 3): integer lattice points. Off a closed surface
+    the winding number is whole, and along the x-line through a point it changes by the
+    orientation of each triangle crossed, so it is minus the sum of those orientations
+    left of the point (a line's crossings sum to 0). The point-in-triangle test works on
+    the lines' (y, z) with edge functions evaluated from each edge's lexicographically
+    first end, so the two triangles of an edge see exactly opposite values, and a value of
+    exactly 0 counts as the edge's positive side: the line moved an infinitesimal step in a
+    direction off every edge (mostly +z, a little -y). So a line through an edge or a
+    vertex crosses a closed surface as often as a line beside it, and a triangle whose
+    projection is a segment is crossed by none. A point exactly on the surface may go
+    either way."""
+    corners = np.asarray(corners, dtype=np.float64)
+    zyx = np.asarray(zyx, dtype=np.int64).reshape(-1, 3)
+    nz, ny = int(shape[0]), int(shape[1])
+    Y, Z = corners[..., 1], corners[..., 2]
+    y0 = np.maximum(np.ceil(Y.min(axis=1)), 0).astype(np.int64)
+    y1 = np.minimum(np.floor(Y.max(axis=1)), ny - 1).astype(np.int64)
+    z0 = np.maximum(np.ceil(Z.min(axis=1)), 0).astype(np.int64)
+    z1 = np.minimum(np.floor(Z.max(axis=1)), nz - 1).astype(np.int64)
+    wy, wz = np.maximum(y1 - y0 + 1, 0), np.maximum(z1 - z0 + 1, 0)
+    count = wy * wz
+    lines, xs, signs = [], [], []
+    ends = np.cumsum(count)
+    start = 0
+    while start < len(corners):  # chunks of whole triangles, about _CANDIDATES pairs each
+        stop = max(int(np.searchsorted(ends, (ends[start - 1] if start else 0) + _CANDIDATES, "right")), start + 1)
+        t = np.repeat(np.arange(start, stop), count[start:stop])
+        local = np.arange(t.size) - np.repeat(np.cumsum(count[start:stop]) - count[start:stop], count[start:stop])
+        y = (y0[t] + local % np.maximum(wy[t], 1)).astype(np.float64)
+        z = (z0[t] + local // np.maximum(wy[t], 1)).astype(np.float64)
+        side, weight = [], []
+        for i in range(3):
+            P, Q = corners[t, i, 1:], corners[t, (i + 1) % 3, 1:]
+            swap = (P[:, 0] > Q[:, 0]) | ((P[:, 0] == Q[:, 0]) & (P[:, 1] > Q[:, 1]))
+            A, B = np.where(swap[:, None], Q, P), np.where(swap[:, None], P, Q)
+            E = (B[:, 0] - A[:, 0]) * (z - A[:, 1]) - (B[:, 1] - A[:, 1]) * (y - A[:, 0])
+            flip = np.where(swap, -1.0, 1.0)
+            side.append(np.where(E == 0, flip, np.sign(E) * flip))
+            weight.append(flip * E)  # the oriented edge function: the opposite corner's barycentric weight
+        inside = (side[0] == side[1]) & (side[1] == side[2])
+        total = weight[0] + weight[1] + weight[2]
+        inside &= total != 0
+        X = corners[t, :, 0]
+        xc = (X[:, 2] * weight[0] + X[:, 0] * weight[1] + X[:, 1] * weight[2])[inside] / total[inside]
+        lines.append((z[inside] * ny + y[inside]).astype(np.int64))
+        xs.append(xc)
+        signs.append(-side[0][inside])
+        start = stop
+    line, xc, sign = (np.concatenate(a) if a else np.zeros(0) for a in (lines, xs, signs))
+    if not xc.size:
+        return np.zeros(len(zyx))
+    lo = min(float(xc.min()), float(zyx[:, 2].min())) - 1.0
+    span = max(float(xc.max()), float(zyx[:, 2].max())) - lo + 2.0
+    key = line * span + (xc - lo)
+    order = np.argsort(key, kind="stable")
+    key, csum = key[order], np.concatenate([[0.0], np.cumsum(sign[order])])
+    qline = zyx[:, 0] * ny + zyx[:, 1]
+    left = np.searchsorted(key, qline * span + (zyx[:, 2] - lo), "left")
+    first = np.searchsorted(key, qline * span, "left")
+    return csum[left] - csum[first]

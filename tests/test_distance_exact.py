@@ -192,3 +192,22 @@ def test_brute_refuses_large_volumes():
     mask[::4, ::4, ::4] = True
     with pytest.raises(ValueError, match="method='exact'"):
         brute_squared(mask, (1, 1, 1))
+
+
+@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 0.5)])
+def test_band_crops_to_the_sites_box_without_changing_a_voxel(rng, spacing, monkeypatch):
+    """Sites in one corner of a large array: the band transform runs on their box widened by
+    the band (each voxel outside it is farther than the band along one axis alone)."""
+    from core.distance import exact
+    sites = np.zeros((40, 50, 60), bool)
+    sites[3:9, 30:44, 2:12] = rng.random((6, 14, 10)) < 0.05
+    sp, band = np.asarray(spacing, float), 4.0
+    box = exact._band_box(sites, sp, band)
+    assert box is not None and np.prod([s.stop - s.start for s in box]) < 0.2 * sites.size
+    cropped = exact.edt_squared_band(sites, sp, band)
+    monkeypatch.setattr(exact, "_band_box", lambda *a: None)
+    assert np.array_equal(cropped, exact.edt_squared_band(sites, sp, band))
+    d2 = exact.edt(sites, sp).astype(np.float64) ** 2
+    near = d2 <= band ** 2
+    np.testing.assert_allclose(cropped[near], d2[near], rtol=1e-5)
+    assert np.all(cropped[~near] == np.float32(band ** 2))

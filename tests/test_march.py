@@ -232,3 +232,24 @@ def test_packed_march_matches_each_ray_marched_alone(rng):
     shared, _ = march(np.broadcast_to(o[0], o.shape), d, tn, tf, sample, 0.07, skip=skip, jitter=j, sigma=3.0)
     alone = [_one_ray(o[0], d[i], tn[i], tf[i], j[i], sample, 0.07, 3.0, 1e-3) for i in range(n)]
     assert np.allclose(shared, alone, rtol=0, atol=1e-12)  # one origin for all, kept once
+
+
+def test_samplers_see_bounded_chunks_and_the_image_does_not_change(monkeypatch, rng):
+    import core.march as march_module
+    n = 2000
+    o = np.column_stack([rng.uniform(-1, 1, (n, 2)), np.full(n, -3.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1))
+    tn, tf = np.full(n, 1.0), np.full(n, 5.0)
+    sizes = []
+
+    def sample(p):
+        sizes.append(len(p))
+        D = np.clip(1.0 - np.linalg.norm(p, axis=1), 0, 1)
+        return D, np.repeat(D[:, None], 3, axis=1)
+
+    whole, _ = march(o, d, tn, tf, sample, 0.05, threads=1)
+    assert max(sizes) == n
+    monkeypatch.setattr(march_module, "SAMPLE_CHUNK", 300)
+    sizes.clear()
+    chunked, _ = march(o, d, tn, tf, sample, 0.05, threads=1)
+    assert max(sizes) == 300 and np.array_equal(whole, chunked)

@@ -372,3 +372,63 @@ def test_shared_meshes_round_tripped_through_stl_keep_their_fields(tmp_path, nam
     soup = mesh_distance_field(sv, sf, h, 3 * h)
     assert np.array_equal(np.sign(shared.values), np.sign(soup.values))
     np.testing.assert_allclose(np.abs(soup.values), np.abs(shared.values), atol=1e-5 * h)
+
+
+def _lattice_case(v, f, n=24):
+    """A closed mesh in index units on an n^3 lattice: every point's crossing count, and
+    the exact winding number's whole value where it is clear of the surface."""
+    from core.winding import lattice_winding
+    zyx = np.indices((n, n, n)).reshape(3, -1).T
+    p = zyx[:, ::-1].astype(np.float64)
+    got = lattice_winding(Triangles(v, f).verts, (n, n, n), zyx)
+    exact = winding_number(Triangles(v, f), p, exact_below=10**9)
+    clear = np.abs(brute(v, f, p)) > 1e-6  # points on the surface may go either way
+    return got, exact, clear
+
+
+@pytest.mark.parametrize("case", ["aligned box", "rotated box", "lattice octahedron", "icosphere", "two boxes",
+                                  "inward"])
+def test_crossing_counts_are_the_whole_winding_number_of_closed_surfaces(case):
+    """Lines through edges and vertices (a box and an octahedron with corners on the lattice,
+    faces seen edge-on), curved and overlapping closed surfaces, inward faces."""
+    if case == "aligned box":
+        v, f = box_mesh((8.0, 6.0, 4.0), (12.0, 11.0, 10.0))
+    elif case == "rotated box":
+        v, f = box_mesh((9.0, 7.0, 5.0), (0.0, 0.0, 0.0))
+        a, b = 0.61, 0.37
+        R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]) @ \
+            np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+        v = v @ R.T + 11.5
+    elif case == "lattice octahedron":
+        v = np.array([[6, 12, 12], [18, 12, 12], [12, 6, 12], [12, 18, 12], [12, 12, 6], [12, 12, 18]], float)
+        f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    elif case == "icosphere":
+        v, f = icosphere(2, 8.3)
+        v = v + 11.7
+    elif case == "two boxes":
+        v, f = combine([box_mesh((10.0, 6.0, 6.0), (10.0, 11.0, 11.0)), box_mesh((6.0, 10.0, 6.0), (12.0, 12.0, 12.0))])
+    else:
+        v, f = box_mesh((8.0, 6.0, 4.0), (12.0, 11.0, 10.0))
+        f = f[:, ::-1]
+    got, exact, clear = _lattice_case(v, f)
+    assert clear.sum() > 10_000 and np.array_equal(got[clear], np.round(exact[clear]))
+    assert np.abs(exact[clear] - np.round(exact[clear])).max() < 1e-6  # whole numbers indeed
+    if case == "two boxes":
+        assert (got == 2).sum() > 100
+    if case == "inward":
+        assert (got == -1).sum() > 100
+
+
+def test_closed_faces_tell_closed_parts_from_sheets_and_rims():
+    from core.mesh import closed_faces, weld
+    box = box_mesh()
+    sheet = (np.array([[0, 0, 5.0], [1, 0, 5], [0, 1, 5]]), np.array([[0, 1, 2]]))
+    v, f = combine([box, sheet])
+    assert np.array_equal(closed_faces(weld(v, f)), np.r_[np.ones(12, bool), False])
+    v, f = _unwelded(*box)
+    assert closed_faces(weld(v, f)).all()  # closed by position, whatever the indices
+    bv, bf = box
+    assert not closed_faces(bf[1:]).any()  # a box missing a face has a rim
+    flipped = bf.copy()
+    flipped[0] = flipped[0, ::-1]  # one face against its neighbours: its edges are not matched
+    assert not closed_faces(flipped).any()

@@ -256,6 +256,11 @@ def edt_squared_band(sites, spacing, band):
     """
     sp = np.asarray(spacing, dtype=np.float64)
     cap = np.float32(float(band) ** 2)
+    box = _band_box(sites, sp, band)
+    if box is not None:  # only voxels this near the sites along every axis can be within the band
+        f = np.full(sites.shape, cap, dtype=np.float32)
+        f[box] = edt_squared_band(np.ascontiguousarray(sites[box]), sp, band)
+        return f
     f = np.empty(sites.shape, dtype=np.float32)
     nz = sites.shape[0]
     step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
@@ -285,6 +290,21 @@ def edt_squared_band(sites, spacing, band):
 
         map_chunks(work, range(0, m, cstep))
     return f
+
+
+def _band_box(sites, spacing, band):
+    """The sites' bounding box widened by ``band`` on every axis (slices), or None if that is
+    (nearly) the whole array. A voxel outside it is more than ``band`` from every site along
+    one axis alone."""
+    box, shape = [], sites.shape
+    for axis in range(3):
+        hit = np.flatnonzero(sites.any(axis=tuple(a for a in range(3) if a != axis)))
+        if not hit.size:
+            return None
+        r = int(np.floor(band / spacing[axis]))
+        box.append(slice(max(0, int(hit[0]) - r), min(shape[axis], int(hit[-1]) + r + 1)))
+    kept = np.prod([s.stop - s.start for s in box]) / max(1, sites.size)
+    return tuple(box) if kept < 0.9 else None
 
 
 def _row_index_distance(sites, limit):
