@@ -183,10 +183,10 @@ def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, 
 
     The live rays' state is kept packed (one row per live ray): each round works on it
     without gathering, and rays that leave (past the box's exit, opaque, or at the inner
-    surface) are written out and their rows refilled from the end. Rays that share one origin (a
-    perspective camera's broadcast) keep it once. A ray whose last sample had density asks
-    ``skip`` nothing: the medium is at most a step away, so the bound could not jump it (it
-    would be sampled all the same)."""
+    surface) are written out and their rows refilled from the end. Rays that share one
+    origin (a perspective camera's broadcast) keep it once. A ray whose last sample had
+    density asks ``skip`` nothing: the medium is at most a step away, so the bound could
+    not jump it (it would be sampled all the same)."""
     n = origins.shape[0]
     out = np.zeros((n, 4))
     stats = {"samples": 0, "skipped": 0, "steps": 0}

@@ -211,3 +211,26 @@ def test_band_crops_to_the_sites_box_without_changing_a_voxel(rng, spacing, monk
     near = d2 <= band ** 2
     np.testing.assert_allclose(cropped[near], d2[near], rtol=1e-5)
     assert np.all(cropped[~near] == np.float32(band ** 2))
+
+
+@pytest.mark.parametrize("spacing,band,dtype", [((1, 1, 1), 8.0, np.uint8), ((2.0, 1.0, 1.0), 6.0, np.uint8),
+                                                ((2.0, 1.0, 0.5), 8.0, np.uint16), ((0.7, 1.3, 2.9), 2.5, np.uint16),
+                                                ((1.5, 3.2, 3.2), 6.0, None)])
+def test_band_passes_in_whole_units_agree_with_float32(rng, spacing, band, dtype, monkeypatch):
+    """Squared spacings that are whole multiples of one unit run the band in uint8/uint16:
+    the same voxels as the float32 passes (to float32's rounding where the unit is not 1)."""
+    from core.distance import exact
+    sp = np.asarray(spacing, float)
+    units = exact._band_units(sp, band)
+    assert (units is None) if dtype is None else units[3] is dtype
+    sites = rng.random((30, 34, 38)) < 0.01
+    whole = exact.edt_squared_band(sites, sp, band)
+    monkeypatch.setattr(exact, "_band_units", lambda *a: None)
+    floats = exact.edt_squared_band(sites, sp, band)
+    if dtype is not None and np.all(np.asarray(units[0]) * units[1] == sp ** 2):
+        assert np.array_equal(whole, floats)  # unit 1 in the float passes too: every value exact
+    np.testing.assert_allclose(whole, floats, rtol=2e-7 * 64, atol=0)
+    d2 = exact.edt(sites, sp).astype(np.float64) ** 2
+    near = d2 <= band ** 2
+    np.testing.assert_allclose(whole[near], d2[near], rtol=1e-5)
+    assert np.all(whole[~near] == np.float32(band ** 2))

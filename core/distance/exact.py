@@ -231,13 +231,13 @@ def edt(sites, spacing):
     return np.sqrt(f, out=f)
 
 
-def _window_lines(g, w, radius, cap):
-    """In place on a (n, ...) block: g <- min(cap, min_{|t|<=radius} g[p+t] + (w t)**2)."""
+def _window_lines(g, weight, radius, cap):
+    """In place on a (n, ...) block: g <- min(cap, min_{|t|<=radius} g[p+t] + weight(t))."""
     src = g.copy()
     tmp = np.empty_like(src)
     n = g.shape[0]
     for t in range(1, min(radius, n - 1) + 1):
-        c = g.dtype.type((w * t) ** 2)
+        c = weight(t)
         np.add(src[:-t], c, out=tmp[:-t])
         np.minimum(g[t:], tmp[:-t], out=g[t:])
         np.add(src[t:], c, out=tmp[t:])
@@ -252,7 +252,11 @@ def edt_squared_band(sites, spacing, band):
     band lies within ``band`` along each axis, so a min over a +-band window per axis is
     exact there; everywhere else each pass yields the cap, which is a lower bound of the
     true value. The work is a few whole-array operations per voxel of window, independent
-    of how far the far voxels are. float32 is exact enough: values never exceed band**2.
+    of how far the far voxels are, on the sites' box widened by the band (``_band_box``).
+    When the squared spacings are whole multiples k of one unit u**2 (``_band_units``), the
+    passes run on those whole numbers, capped just past the band, in uint8 or uint16 (a
+    quarter or half of float32's memory traffic, and exact); else in float32, which is exact
+    enough: values never exceed band**2.
     """
     sp = np.asarray(spacing, dtype=np.float64)
     cap = np.float32(float(band) ** 2)
@@ -261,17 +265,55 @@ def edt_squared_band(sites, spacing, band):
         f = np.full(sites.shape, cap, dtype=np.float32)
         f[box] = edt_squared_band(np.ascontiguousarray(sites[box]), sp, band)
         return f
-    f = np.empty(sites.shape, dtype=np.float32)
+    units = _band_units(sp, band)
+    if units is None:
+        return _band_passes(sites, sp, band, np.float32, cap,
+                            lambda d: np.square(d * np.float32(sp[2])),
+                            lambda axis, t: np.float32((sp[axis] * t) ** 2))
+    k, u2, beyond, dtype = units
+    v = _band_passes(sites, sp, band, dtype, beyond, lambda d: k[2] * np.square(d.astype(np.int32)),
+                     lambda axis, t: dtype(k[axis] * t * t))
+    f = v.astype(np.float32)
+    if u2 != 1.0:
+        f *= np.float32(u2)
+    f[v >= beyond] = cap
+    return f
+
+
+def _band_units(spacing, band, max_denominator=64):
+    """(k, u**2, beyond, dtype) when spacing**2 = k u**2 with whole k (z, y, x) and every
+    partial sum of a band transform fits ``dtype`` (uint8 or uint16): squared distances in
+    units of u**2 are then whole numbers, those within the band at most band**2 / u**2, and
+    ``beyond`` (one more) stands for every value past the band. Else None."""
+    sq = np.asarray(spacing, dtype=np.float64) ** 2
+    r = sq / sq.min()
+    for den in range(1, max_denominator + 1):
+        k = np.round(r * den)
+        if np.all(np.abs(r * den - k) <= 1e-9 * k):
+            break
+    else:
+        return None
+    u2 = float(sq.min()) / den
+    beyond = int(np.floor(float(band) ** 2 / u2 * (1 + 1e-12))) + 1
+    # A pass adds at most k t**2 <= beyond to a value capped at beyond.
+    for dtype in (np.uint8, np.uint16):
+        if 2 * beyond < np.iinfo(dtype).max:
+            return k.astype(np.int64), u2, beyond, dtype
+    return None
+
+
+def _band_passes(sites, sp, band, dtype, cap, row_value, weight):
+    """The band transform's passes in ``dtype``: the rows' squared distances
+    (``row_value(voxels to the nearest site)``, clipped), then along y and z a min over
+    +-radius of value + ``weight(axis, t)``; everything capped at ``cap``."""
+    f = np.empty(sites.shape, dtype=dtype)
     nz = sites.shape[0]
     step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
     rx = int(np.floor(band / sp[2])) + 1
 
     def rows(z0):
         d = _row_index_distance(sites[z0:z0 + step], rx)
-        blk = f[z0:z0 + step]
-        np.multiply(d, np.float32(sp[2]), out=blk)
-        np.multiply(blk, blk, out=blk)
-        np.minimum(blk, cap, out=blk)
+        np.minimum(row_value(d), cap, out=f[z0:z0 + step], casting="unsafe")
 
     map_chunks(rows, range(0, nz, step))
     for axis in (1, 0):
@@ -286,7 +328,7 @@ def edt_squared_band(sites, spacing, band):
         def work(c0, g=g, other=other, axis=axis, radius=radius, cstep=cstep):
             sl = [slice(None)] * 3
             sl[other] = slice(c0, c0 + cstep)
-            _window_lines(g[tuple(sl)], sp[axis], radius, cap)
+            _window_lines(g[tuple(sl)], lambda t: weight(axis, t), radius, dtype(cap))
 
         map_chunks(work, range(0, m, cstep))
     return f
