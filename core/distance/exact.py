@@ -185,18 +185,26 @@ def integer_weights(spacing, shape, max_denominator=64):
     the line) when 4 k n**2 < 2**24. Then no voxel is assigned another parabola than in exact
     arithmetic (``edt``). Equal spacing gives k = 1; 2 : 1 : 1 gives (4, 1, 1).
     """
-    sq = np.asarray(spacing, dtype=np.float64) ** 2
-    r = sq / sq.min()
-    n = np.asarray(shape, dtype=np.float64)
-    for den in range(1, max_denominator + 1):
-        k = np.round(r * den)
-        if np.all(np.abs(r * den - k) <= 1e-9 * k):
-            break
-    else:
+    ratio = _unit_ratio(spacing, max_denominator)
+    if ratio is None:
         return None
+    k, den = ratio
+    n = np.asarray(shape, dtype=np.float64)
     if (k * (n - 1) ** 2).sum() >= 2.0 ** 24 or (4 * k * n ** 2).max() >= 2.0 ** 24:
         return None
     return k, float(np.min(spacing)) / np.sqrt(den)
+
+
+def _unit_ratio(spacing, max_denominator):
+    """(k, den): whole numbers k (z, y, x) with spacing**2 = k (min spacing)**2 / den, for
+    the least den up to ``max_denominator`` that makes them whole; else None."""
+    sq = np.asarray(spacing, dtype=np.float64) ** 2
+    r = sq / sq.min()
+    for den in range(1, max_denominator + 1):
+        k = np.round(r * den)
+        if np.all(np.abs(r * den - k) <= 1e-9 * k):
+            return k, den
+    return None
 
 
 def edt(sites, spacing):
@@ -285,15 +293,11 @@ def _band_units(spacing, band, max_denominator=64):
     partial sum of a band transform fits ``dtype`` (uint8 or uint16): squared distances in
     units of u**2 are then whole numbers, those within the band at most band**2 / u**2, and
     ``beyond`` (one more) stands for every value past the band. Else None."""
-    sq = np.asarray(spacing, dtype=np.float64) ** 2
-    r = sq / sq.min()
-    for den in range(1, max_denominator + 1):
-        k = np.round(r * den)
-        if np.all(np.abs(r * den - k) <= 1e-9 * k):
-            break
-    else:
+    ratio = _unit_ratio(spacing, max_denominator)
+    if ratio is None:
         return None
-    u2 = float(sq.min()) / den
+    k, den = ratio
+    u2 = float(np.min(spacing)) ** 2 / den
     beyond = int(np.floor(float(band) ** 2 / u2 * (1 + 1e-12))) + 1
     # A pass adds at most k t**2 <= beyond to a value capped at beyond.
     for dtype in (np.uint8, np.uint16):
