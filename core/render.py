@@ -19,7 +19,7 @@ from .march import auto_camera, camera_rays, march, pixel_size, ray_box
 from .noise import pixel_jitter
 from .pixels import auto_levels, check_adaptive, refine
 from .schema import validate
-from .texture import displacement_bound, displacement_box, finest_length, make_sampler, surface_reach
+from .texture import displacement_bound, displacement_box, finest_length, make_sampler, splits, surface_reach
 
 
 class Cancelled(Exception):
@@ -142,10 +142,12 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None)
     light = light if light is not None else s.get("light")
     normal_step = 0.5 * h if (light or {}).get("normals", "density") == "density" else None
 
-    with _MEMO_LOCK:
-        if "lipschitz" not in field.memo:
-            field.memo["lipschitz"] = axis_lipschitz(grid)
-    lip = field.memo["lipschitz"]
+    lip = None
+    if any(splits(t) for t in texs):  # a pass over the field, once per field, only if it is used
+        with _MEMO_LOCK:
+            if "lipschitz" not in field.memo:
+                field.memo["lipschitz"] = axis_lipschitz(grid)
+        lip = field.memo["lipschitz"]
 
     def sampler(t):
         return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip)

@@ -205,6 +205,15 @@ def _finish_reachable(parts, look, lip, r_outer):
     return q, d
 
 
+def splits(tex):
+    """Whether ``make_sampler`` can split the texture's last move (see there): its last
+    position step offers ``split`` and every density step keeps D = 0."""
+    chain = tex["chain"]
+    moves = [st for st in chain if OPS[st["op"]].stage == "position"]
+    return bool(moves) and OPS[moves[-1]["op"]].split is not None and all(
+        OPS[st["op"]].keeps_zero for st in chain if OPS[st["op"]].stage == "density")
+
+
 def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None, lipschitz=None):
     """The sample function for ``march``: p -> (density, shaded rgb), for a checked texture.
 
@@ -233,9 +242,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
     fur_length = max([st["length"] for st in chain if st["op"] == "fur"], default=0.0)
     moves = [(i, st) for i, st in enumerate(chain) if OPS[st["op"]].stage == "position"]
     shapes = [st for st in chain if OPS[st["op"]].stage == "density"]
-    split = (lipschitz is not None and moves and OPS[moves[-1][1]["op"]].split is not None
-             and all(OPS[st["op"]].keeps_zero for st in shapes))
-    last = len(moves) - 1 if split else None  # the move split, if any
+    last = len(moves) - 1 if lipschitz is not None and splits(tex) else None  # the move split, if any
     lip = None if lipschitz is None else np.asarray(lipschitz, dtype=np.float64)
 
     def density(p):
