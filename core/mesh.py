@@ -68,7 +68,8 @@ def _visit(tri, f, grid, band, scatter, tick=None):
     """Every voxel within ``band`` of the mesh, with candidate triangles, into ``scatter``.
 
     The candidates are the triangles whose face, edge or vertex region holds the voxel
-    (``core.voronoi``): one of them is the nearest.
+    (``core.voronoi``): one of them is the nearest. A candidate's distance is its
+    feature's (exact there), or the triangle's own in a region's margin.
     """
     h = grid.spacing[0]
     origin = grid.origin[::-1]
@@ -76,15 +77,17 @@ def _visit(tri, f, grid, band, scatter, tick=None):
     R = band / h
     groups = [voronoi.face_regions(tri, P, R), voronoi.edge_regions(tri, f, P, R),
               *voronoi.vertex_regions(tri, f, P, R)]
-    nx = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])[::-1]  # x, y, z strides
 
     def run(job, reg):
-        rows, xyz = job()
+        rows, flat, d2, margin = job()
         t = reg.tri[rows]
-        w = origin + h * xyz
-        d2 = _pair_d2(tri, t, w[:, 0], w[:, 1], w[:, 2])
+        d2 *= h * h
+        if margin.any():
+            i = np.flatnonzero(margin)
+            w = grid.index_to_world(np.stack(np.unravel_index(flat[i], grid.shape), axis=1).astype(np.float64))
+            d2[i] = _pair_d2(tri, t[i], w[:, 0], w[:, 1], w[:, 2])
         ok = d2 <= band * band
-        scatter.add(xyz[ok] @ nx, d2[ok], t[ok])
+        scatter.add(flat[ok], d2[ok], t[ok])
 
     jobs = [(job, reg) for reg in groups for job in voronoi.scan(reg, grid.shape[::-1])]
     map_chunks(lambda jr: run(*jr), jobs, tick=tick)

@@ -23,10 +23,15 @@ volume, not with that volume times the number of triangles around each voxel.
 
 Each region is scan-converted along lattice lines of its longest axis: every line across
 its bounding box is clipped against its half-spaces and its cylinder or ball, and the
-voxels of the interval are listed with a triangle containing the feature. The distance
-to that triangle bounds the mesh's distance from above and equals it in the region of
-the nearest feature. Boundaries are widened by ``TOL`` voxels so rounding cannot drop a
-voxel lying on a region's face.
+voxels of the interval are listed with a triangle containing the feature and their
+distance to the feature itself (the face's plane, the edge's line, the vertex). Inside
+the region that is the distance to the triangle, and along a lattice line it is a
+quadratic in the line's coordinate, so each voxel costs a few operations on coefficients
+kept per line. The distance to that triangle bounds the mesh's distance from above and
+equals it in the region of the nearest feature. Boundaries are widened by ``TOL`` voxels
+so rounding cannot drop a voxel lying on a region's face; in that margin a plane's or a
+line's distance can be less than the triangle's (past a prism's side, past an edge's
+end), so voxels there are flagged for the triangle's own distance.
 """
 from __future__ import annotations
 
@@ -71,16 +76,21 @@ def cone_extent(G, tol=1e-6):
 
 
 class Regions:
-    """Regions of one kind: triangle per region, box, half-spaces and a round bound.
+    """Regions of one kind: triangle per region, box, half-spaces, a round bound, a feature.
 
     In index units (x, y, z: voxel centres at integers). ``planes`` (n, K, 4) are unit
     normals a and offsets b of a . p <= b; ``centre``/``axis`` give a ball (axis 0) or an
-    infinite cylinder (unit axis) of radius ``radius``, or None for no round bound.
+    infinite cylinder (unit axis) of radius ``radius``, or None for no round bound. The
+    feature is the plane ``normal`` . p = ``offset`` (faces), else the line or point of
+    ``centre``/``axis``. Within ``TOL`` outside the first ``strict`` planes the feature can
+    be nearer than the triangle (everywhere else in the region the two distances agree).
     """
 
-    def __init__(self, tri, lo, hi, planes, centre=None, axis=None, radius=0.0):
+    def __init__(self, tri, lo, hi, planes, centre=None, axis=None, radius=0.0,
+                 normal=None, offset=None, strict=3):
         self.tri, self.lo, self.hi, self.planes = tri, lo, hi, planes
         self.centre, self.axis, self.radius = centre, axis, radius
+        self.normal, self.offset, self.strict = normal, offset, strict
 
     def __len__(self):
         return self.tri.size
@@ -97,7 +107,8 @@ def face_regions(tri, P, R):
     bottom = np.concatenate([-n, (R - np.einsum("tj,tj->t", n, V[:, 0]))[:, None]], axis=1)
     planes = np.concatenate([side, top[:, None], bottom[:, None]], axis=1)
     ends = np.concatenate([V + R * n[:, None], V - R * n[:, None]], axis=1)
-    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes)
+    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes,
+                   normal=n, offset=np.einsum("tj,tj->t", n, V[:, 0]), strict=3)
 
 
 def edge_regions(tri, f, P, R):
@@ -127,7 +138,7 @@ def edge_regions(tri, f, P, R):
         np.concatenate([-d, -np.einsum("ij,ij->i", d, A)[:, None]], axis=1)[:, None],
         np.concatenate([d, np.einsum("ij,ij->i", d, B)[:, None]], axis=1)[:, None],
         np.concatenate([mm, np.einsum("ikj,ij->ik", mm, A)[..., None]], axis=2)], axis=1)
-    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, A, d, R)
+    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, A, d, R, strict=2)
 
 
 def vertex_regions(tri, f, P, R):
@@ -172,12 +183,16 @@ def vertex_regions(tri, f, P, R):
 def scan(reg, shape_xyz, max_voxels=1 << 21):
     """Split the regions into jobs whose boxes hold about ``max_voxels`` voxels at most.
 
-    Returns callables; each returns (region row, xyz) of the voxels inside its regions.
+    Returns callables; each returns (region row, flat index, d2, margin) of the voxels
+    inside its regions: the flat index into a (z, y, x) array of ``shape_xyz`` reversed,
+    the squared distance to the region's feature in index units, and whether the voxel
+    lies in the margin where that can be less than the distance to the region's triangle.
     A region is cut into lattice lines along the longest axis of its box, and each line
     is clipped against the half-spaces (a . p <= b) and the ball or cylinder. A region
     whose box alone is larger is cut into slabs, so memory stays bounded.
     """
     size = np.asarray(shape_xyz)
+    strides = np.array([1, size[0], size[0] * size[1]], dtype=np.int64)
     ilo = np.maximum(np.ceil(reg.lo - TOL), 0).astype(np.int64)
     ihi = np.minimum(np.floor(reg.hi + TOL), size - 1).astype(np.int64)
     ext = ihi - ilo + 1
@@ -202,12 +217,12 @@ def scan(reg, shape_xyz, max_voxels=1 << 21):
         for part in np.split(np.arange(rep.size), np.searchsorted(csum, np.arange(max_voxels, csum[-1], max_voxels))):
             if part.size:
                 jobs.append(lambda p=part, r=owner, lo=lo, hi=hi, ax=ax, u=u, v=v:
-                            _scan_lines(reg, r[p], lo[p], hi[p], ax, u, v))
+                            _scan_lines(reg, r[p], lo[p], hi[p], ax, u, v, strides))
     return jobs
 
 
-def _scan_lines(reg, rows, ilo, ihi, ax, u, v):
-    """Voxels of regions ``rows`` within the boxes ilo..ihi (one row each)."""
+def _scan_lines(reg, rows, ilo, ihi, ax, u, v, strides):
+    """Voxels of regions ``rows`` within the boxes ilo..ihi (one row each), as ``scan``."""
     nu, nv = ihi[:, u] - ilo[:, u] + 1, ihi[:, v] - ilo[:, v] + 1
     count = nu * nv
     rep = np.repeat(np.arange(rows.size), count)
@@ -217,17 +232,23 @@ def _scan_lines(reg, rows, ilo, ihi, ax, u, v):
     r = rows[rep]
     s0 = ilo[rep, ax].astype(np.float64)
     s1 = ihi[rep, ax].astype(np.float64)
+    e0, e1 = np.full(r.size, -np.inf), np.full(r.size, np.inf)  # the same without TOL
     pl = reg.planes
     for j in range(pl.shape[1]):
         a = pl[r, j]
         alpha = a[:, ax]
-        rhs = a[:, 3] + TOL - a[:, u] * cu - a[:, v] * cv
+        rhs = a[:, 3] - a[:, u] * cu - a[:, v] * cv
         pos, neg = alpha > 1e-12, alpha < -1e-12
         with np.errstate(divide="ignore", invalid="ignore"):
-            bound = rhs / alpha
+            bound = (rhs + TOL) / alpha
+            if j < reg.strict:
+                exact = rhs / alpha
+                e1 = np.where(pos, np.minimum(e1, exact), e1)
+                e0 = np.where(neg, np.maximum(e0, exact), e0)
+                e1 = np.where(~pos & ~neg & (rhs < 0), -np.inf, e1)
         s1 = np.where(pos, np.minimum(s1, bound), s1)
         s0 = np.where(neg, np.maximum(s0, bound), s0)
-        s1 = np.where(~pos & ~neg & (rhs < 0), -np.inf, s1)
+        s1 = np.where(~pos & ~neg & (rhs + TOL < 0), -np.inf, s1)
     if reg.centre is not None:
         c, d = reg.centre[r], reg.axis[r]
         w = np.empty((r.size, 3))
@@ -248,8 +269,27 @@ def _scan_lines(reg, rows, ilo, ihi, ax, u, v):
     n = np.floor(s1 + 1e-9) - i0 + 1
     n = np.where(np.isfinite(n), np.maximum(n, 0), 0).astype(np.int64)
     rep2 = np.repeat(np.arange(r.size), n)
-    xyz = np.empty((rep2.size, 3), dtype=np.int64)
-    xyz[:, ax] = i0.astype(np.int64)[rep2] + (np.arange(rep2.size) - np.repeat(np.cumsum(n) - n, n))
-    xyz[:, u] = cu[rep2]
-    xyz[:, v] = cv[rep2]
-    return r[rep2], xyz
+    step = np.arange(rep2.size) - np.repeat(np.cumsum(n) - n, n)
+    s = i0[rep2] + step  # the voxel's coordinate along ax
+    flat = (cu * strides[u] + cv * strides[v])[rep2] + s.astype(np.int64) * strides[ax]
+    if reg.normal is not None:  # the plane: a linear distance along the line
+        nrm = reg.normal[r]
+        slope = nrm[:, ax]
+        at0 = nrm[:, u] * cu + nrm[:, v] * cv - reg.offset[r]
+        h = slope[rep2] * s + at0[rep2]
+        d2 = h * h
+    else:  # a line or a point: d2 = A (s - s*)^2 + (its least value), Pythagoras along the line
+        g = -d[:, ax, None] * d  # e_ax minus its part along the axis, written to keep
+        g[:, ax] = d[:, u] ** 2 + d[:, v] ** 2 + (reg.axis[r] == 0).all(axis=1)  # precision
+        perp = w - dw[:, None] * d  # w's part across the axis, at s = 0
+        A = np.einsum("ij,ij->i", g, g)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            star = np.where(A > 0, -np.einsum("ij,ij->i", perp, g) / A, 0.0)
+        least = perp + star[:, None] * g
+        least = np.einsum("ij,ij->i", least, least)
+        d2 = A[rep2] * (s - star[rep2]) ** 2 + least[rep2]
+    if reg.strict:
+        margin = ((s < e0[rep2]) | (s > e1[rep2]))
+    else:
+        margin = np.zeros(s.size, dtype=bool)
+    return r[rep2], flat, d2, margin

@@ -137,7 +137,7 @@ def test_cutting_big_regions_into_slabs_lists_the_same_voxels():
     for reg in [face_regions(tri, P, 4.0), edge_regions(tri, f, P, 4.0), *vertex_regions(tri, f, P, 4.0)]:
         def voxels(jobs):
             got = [job() for job in jobs]
-            return np.unique(np.concatenate([reg.tri[r] * 10**6 + xyz @ [1, 41, 41 * 41] for r, xyz in got]))
+            return np.unique(np.concatenate([reg.tri[r] * 10**6 + flat for r, flat, _, _ in got]))
         one = voxels(scan(reg, shape))
         many = scan(reg, shape, max_voxels=8)
         assert len(many) > len(reg)  # regions really were cut
@@ -178,3 +178,50 @@ def test_both_pair_distance_kernels_match_an_independent_reference():
     truth = point_triangle_d2(p, v[f[t, 0]], v[f[t, 1]], v[f[t, 2]])
     np.testing.assert_allclose(_pair_d2(tri, t, p[:, 0], p[:, 1], p[:, 2]), truth, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(_closest(tri, t, p)[0], truth, rtol=1e-9, atol=1e-12)
+
+
+def scanned(tri, f, P, R, shape):
+    """Every (region kind, triangle, flat index, feature d2, margin) the scan lists."""
+    out = []
+    for kind, regs in (("face", [face_regions(tri, P, R)]), ("edge", [edge_regions(tri, f, P, R)]),
+                       ("vertex", vertex_regions(tri, f, P, R))):
+        for reg in regs:
+            for job in scan(reg, shape[::-1]):
+                r, flat, d2, margin = job()
+                out.append((kind, reg.tri[r], flat, d2, margin))
+    return out
+
+
+@pytest.mark.parametrize("name", list(hard_meshes()))
+def test_a_feature_distance_never_undercuts_its_triangle_unless_flagged(name):
+    v, f, h, band = hard_meshes()[name]
+    v, f = check_mesh(v, f)
+    P = (v - v.min(axis=0)) / h + 1.0  # index units, a voxel of room
+    shape = tuple(int(s) for s in (np.ceil(P.max(axis=0) + band / h) + 2)[::-1])
+    tri = Triangles(P, f)
+    equal = 0
+    for kind, t, flat, d2, margin in scanned(tri, f, tri.verts, band / h, shape):
+        zyx = np.stack(np.unravel_index(flat, shape), axis=1)
+        truth = _pair_d2(tri, t, zyx[:, 2].astype(float), zyx[:, 1].astype(float), zyx[:, 0].astype(float))
+        ok = ~margin
+        assert np.all(d2[ok] >= truth[ok] - 1e-9 * (1 + truth[ok])), kind
+        equal += np.sum(np.abs(d2[ok] - truth[ok]) <= 1e-9 * (1 + truth[ok]))
+    assert equal > 1000
+
+
+def test_voxels_just_past_a_prism_side_or_an_edge_end_are_flagged():
+    # An edge along x ending 5e-6 voxels past the lattice point (0, 2, 2), and a face whose
+    # side plane passes as close beside the lattice line y = 2: those voxels lie within TOL
+    # outside the regions, where the plane's or the line's distance is less than the
+    # triangle's (by 2.5e-11 squared voxels at (0, 2, 2), well above rounding).
+    d = 5e-6
+    P = np.array([[d, 2.0, 2.0], [8.0, 2.0 + d, 2.0], [4.0, 7.0, 2.5]])
+    tri = Triangles(P, np.array([[0, 1, 2]]))
+    flagged = {}
+    for kind, t, flat, d2, margin in scanned(tri, np.array([[0, 1, 2]]), tri.verts, 3.0, (12, 12, 12)):
+        zyx = np.stack(np.unravel_index(flat, (12, 12, 12)), axis=1)
+        truth = _pair_d2(tri, t, zyx[:, 2].astype(float), zyx[:, 1].astype(float), zyx[:, 0].astype(float))
+        under = d2 < truth - 1e-12
+        assert np.all(margin[under])
+        flagged[kind] = flagged.get(kind, 0) + int(under.sum())
+    assert flagged["edge"] > 0 and flagged["face"] > 0
