@@ -60,8 +60,10 @@ class _Scatter:
             np.minimum.at(self.key, flat, keys)
 
     def nearest(self):
+        """Per voxel: whether any candidate came, the nearest one's triangle and float32 d2."""
         hit = self.key != np.iinfo(np.uint64).max
-        return hit, (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64)
+        d2 = (self.key >> np.uint64(32)).astype(np.uint32).view(np.float32)
+        return hit, (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64), d2
 
 
 def _visit(tri, f, grid, band, scatter, tick=None):
@@ -288,36 +290,19 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     scatter = _Scatter(nvox)
     tick = (lambda x: progress(0.7 * x)) if progress is not None else None
     _visit(tri, f, grid, band, scatter, tick)
-    hit, near_tri = scatter.nearest()
+    hit, near_tri, near_d2 = scatter.nearest()
     flat = np.flatnonzero(hit)
     t = near_tri[flat]
-    p = grid.index_to_world(np.stack(np.unravel_index(flat, shp), axis=1).astype(np.float64))
-    d2, toward, region = _closest(tri, t, p)
-    out = np.full(nvox, np.float32(band))
-    dist = np.sqrt(d2)
-    out[flat] = dist
-    if progress is not None:
-        progress(0.8)
-    if far == "edt" and not hit.all():
-        near = np.zeros(nvox, dtype=bool)
-        near[flat[dist <= band]] = True
-        e = edt(near.reshape(shp), grid.spacing).ravel()
-        miss = ~hit
-        out[miss] = np.maximum(np.float32(band), band + e[miss] - float(np.linalg.norm(grid.spacing)))
+    # A voxel whose sign comes from its own winding number needs only its distance: the
+    # scatter's, the float32 rounding of the exact squared distance (so within a unit in
+    # the last place of the float32 field). The rest take their nearest point's offset and
+    # feature too, for the pseudonormal side, from one exact query.
+    dist = np.sqrt(near_d2[flat].astype(np.float64))
+    ask = np.zeros(flat.size, dtype=bool)
     if signed:
-        if progress is not None:
-            progress(0.9)
         fw = weld(v, f)
-        fn, en, vn = _pseudonormals(v, fw, tri)
-        N = np.where((region == 0)[:, None], fn[t], 0.0)
-        e = (region >= 1) & (region <= 3)
-        N[e] = en[t[e], region[e] - 1]
-        c = region >= 4
-        N[c] = vn[t[c], region[c] - 4]
-        side = np.sign(np.einsum("ij,ij->i", toward, N))
         parts = connected_parts(fw)
         wc, cut = _centroid_winding(tri, parts)
-        w = wc[t] - 0.5 * side
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
         # Near an open rim (w_t off every k + 1/2; nested closed parts give 3/2 and are
@@ -331,8 +316,36 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         odd = cut[t]
         rim = np.abs(wc % 1.0 - 0.5) > (0.1 if len(tri) > _CLUSTER_ABOVE else 1e-3)
         ask = (odd & (dist <= 2.0 * grid.spacing[0])) | (rim[t] & (dist > 1e-3 * grid.spacing[0]))
+    own = np.flatnonzero(~ask)
+    p = grid.index_to_world(np.stack(np.unravel_index(flat[own], shp), axis=1).astype(np.float64))
+    d2, toward, region = _closest(tri, t[own], p)
+    dist[own] = np.sqrt(d2)
+    out = np.full(nvox, np.float32(band))
+    out[flat] = dist
+    if progress is not None:
+        progress(0.8)
+    if far == "edt" and not hit.all():
+        near = np.zeros(nvox, dtype=bool)
+        near[flat[dist <= band]] = True
+        e = edt(near.reshape(shp), grid.spacing).ravel()
+        miss = ~hit
+        out[miss] = np.maximum(np.float32(band), band + e[miss] - float(np.linalg.norm(grid.spacing)))
+    if signed:
+        if progress is not None:
+            progress(0.9)
+        fn, en, vn = _pseudonormals(v, fw, tri)
+        to = t[own]
+        N = np.where((region == 0)[:, None], fn[to], 0.0)
+        e = (region >= 1) & (region <= 3)
+        N[e] = en[to[e], region[e] - 1]
+        c = region >= 4
+        N[c] = vn[to[c], region[c] - 4]
+        w = np.empty(flat.size)
+        w[own] = wc[to] - 0.5 * np.sign(np.einsum("ij,ij->i", toward, N))
         if ask.any():
-            w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, flat[ask], p[ask])
+            mine = flat[ask]
+            w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, mine,
+                                    grid.index_to_world(np.stack(np.unravel_index(mine, shp), axis=1).astype(np.float64)))
         inside_band = np.abs(w) > 0.5
         seed_in = np.zeros(nvox, dtype=bool)
         seed_in[flat] = inside_band
