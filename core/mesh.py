@@ -38,7 +38,7 @@ from .distance.exact import edt
 from .grid import Grid
 from .parallel import map_chunks
 from .triangles import Triangles, _closest, _pair_d2, check_mesh, unit
-from .winding import _CLUSTER_ABOVE, _centroid_winding, lattice_winding, winding_number
+from .winding import _CLUSTER_ABOVE, _centroid_winding, lattice_winding, winding_number, winding_on_lines
 
 _FAR = np.float32(np.inf)
 
@@ -358,19 +358,24 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
 
 
 def _voxel_winding(tri, v, f, closed, grid, flat, p):
-    """The generalized winding number at band voxels (``flat`` indices, world points ``p``)
-    that ask for their own.
+    """The generalized winding number at band voxels (``flat`` indices, in order; world
+    points ``p``) that ask for their own.
 
     The closed parts' share (``closed_faces``) is whole off their surfaces and is counted
     exactly along lattice lines (``lattice_winding``); only the open faces' solid angles
-    are summed at each voxel. So a soup of boxes and stray sheets sums its few sheets, and
-    a mesh of closed parts that cut each other sums nothing."""
-    if not closed.any():
-        return winding_number(tri, p, exact_below=_CLUSTER_ABOVE)
-    corners = (tri.verts[closed] - grid.origin[::-1]) / grid.spacing[::-1]  # index units, (x, y, z)
-    w = lattice_winding(corners, grid.shape, np.stack(np.unravel_index(flat, grid.shape), axis=1))
+    are summed at each voxel, along the voxels' lattice lines (``winding_on_lines``). So a
+    soup of boxes and stray sheets sums its few sheets, and a mesh of closed parts that
+    cut each other sums nothing."""
+    w = np.zeros(len(flat))
+    if closed.any():
+        corners = (tri.verts[closed] - grid.origin[::-1]) / grid.spacing[::-1]  # index units, (x, y, z)
+        w += lattice_winding(corners, grid.shape, np.stack(np.unravel_index(flat, grid.shape), axis=1))
     if not closed.all():
-        w += winding_number(Triangles(v, f[~closed]), p, exact_below=_CLUSTER_ABOVE)
+        sheets = tri if not closed.any() else Triangles(v, f[~closed])
+        if len(sheets) <= _CLUSTER_ABOVE:
+            w += winding_on_lines(sheets, p)
+        else:
+            w += winding_number(sheets, p, exact_below=_CLUSTER_ABOVE)
     return w
 
 

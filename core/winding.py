@@ -71,6 +71,50 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     return out / (4 * np.pi)
 
 
+def winding_on_lines(tri, points):
+    """Exact generalized winding numbers, as ``winding_number``'s sum, at points that come
+    in runs sharing y and z (lattice voxels in (z, y, x) order, as a band lists them).
+
+    Per run and triangle the corners' y and z offsets, their products and the normal's
+    share of the numerator (det(a, b, c) = n . a, n the triangle's (B - A) x (C - A)) are
+    formed once; per point only x varies, so the sum takes about half the arithmetic.
+    Points in no run (runs of one) are still right, only slower.
+    """
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    m, k = len(tri), x.shape[0]
+    out = np.zeros(k)
+    if k == 0:
+        return out
+    new_run = np.r_[True, (x[1:, 1] != x[:-1, 1]) | (x[1:, 2] != x[:-1, 2])]
+    starts = np.r_[np.flatnonzero(new_run), k]
+    runs = np.diff(starts)
+    A, B, C, N = ([np.ascontiguousarray(V[:, i])[:, None] for i in range(3)] for V in (tri.a, tri.b, tri.c, tri.n))
+    cuts = [0]  # whole runs, about _PAIRS pairs a chunk
+    while cuts[-1] < runs.size:
+        j = cuts[-1]
+        cuts.append(max(j + 1, int(np.searchsorted(starts, starts[j] + max(1, _PAIRS // m), "right")) - 1))
+
+    def chunk(jj):
+        j0, j1 = jj
+        y, z = x[starts[j0:j1], 1], x[starts[j0:j1], 2]
+        ay, az, by, bz, cy, cz = A[1] - y, A[2] - z, B[1] - y, B[2] - z, C[1] - y, C[2] - z  # (m, runs)
+        per_run = [ay * ay + az * az, by * by + bz * bz, cy * cy + cz * cz, ay * by + az * bz,
+                   by * cy + bz * cz, cy * ay + cz * az, N[1] * ay + N[2] * az]
+        idx = np.repeat(np.arange(j1 - j0), runs[j0:j1])
+        Ka, Kb, Kc, Kab, Kbc, Kca, Kn = (np.take(t, idx, axis=1) for t in per_run)  # (m, points)
+        xs = x[starts[j0]:starts[j1], 0]
+        ax, bx, cx = A[0] - xs, B[0] - xs, C[0] - xs
+        la = np.sqrt(ax * ax + Ka)
+        lb = np.sqrt(bx * bx + Kb)
+        lc = np.sqrt(cx * cx + Kc)
+        num = N[0] * ax + Kn
+        den = la * lb * lc + (ax * bx + Kab) * lc + (bx * cx + Kbc) * la + (cx * ax + Kca) * lb
+        out[starts[j0]:starts[j1]] = np.arctan2(num, den).sum(axis=0)
+
+    map_chunks(chunk, list(zip(cuts[:-1], cuts[1:])))
+    return out / (2 * np.pi)
+
+
 class WindingTree:
     """Triangle clusters for fast winding numbers: a balanced kd-tree over the centroids
     (each node split at its median along its longest side, down to ``leaf`` triangles),

@@ -432,3 +432,20 @@ def test_closed_faces_tell_closed_parts_from_sheets_and_rims():
     flipped = bf.copy()
     flipped[0] = flipped[0, ::-1]  # one face against its neighbours: its edges are not matched
     assert not closed_faces(flipped).any()
+
+
+@pytest.mark.parametrize("pairs", [1 << 17, 100])  # one chunk; chunks shorter than a run
+def test_winding_on_lines_is_the_exact_sum_on_runs_and_lone_points(pairs, monkeypatch):
+    import core.winding
+    from core.winding import winding_on_lines
+    monkeypatch.setattr(core.winding, "_PAIRS", pairs)
+    rng = np.random.default_rng(4)
+    v = rng.uniform(-1, 1, (30, 3))
+    f = rng.integers(0, 30, (25, 3))
+    tri = Triangles(v, f)
+    # lattice lines of several lengths along x, a lone point, and a line through a corner
+    ys, zs = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+    lines = [np.c_[np.linspace(-1.2, 1.2, n), np.full(n, y), np.full(n, z)] for n, y, z in zip([1, 2, 7, 40, 3, 90], ys, zs)]
+    lines.append(np.c_[np.linspace(-1, 1, 11), np.full(11, v[0, 1]), np.full(11, v[0, 2])])
+    p = np.concatenate(lines)
+    np.testing.assert_allclose(winding_on_lines(tri, p), winding_number(tri, p, exact_below=10**9), atol=1e-11)
