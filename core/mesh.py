@@ -17,9 +17,9 @@ distance to the triangles themselves, only where the hypertexture can reach:
   number at t's centroid from all other triangles and side = sign((p - q) . N), N the
   angle-weighted pseudonormal of q's face, edge or vertex (Baerentzen & Aanaes 2005).
   For a closed mesh w_t = 1/2 and this is the pseudonormal sign; for open meshes it is
-  the winding number's answer. Where the nearest triangle is cut by another part (self-
-  intersections, overlapping objects: points near its corners or edge midpoints and its
-  centroid disagree), or near an open rim, w is evaluated at the voxel itself: the closed
+  the winding number's answer. Where the nearest triangle is met by another triangle (self-
+  intersections, overlapping objects: ``crossed_faces``, exact triangle-triangle tests),
+  or near an open rim, w is evaluated at the voxel itself: the closed
   parts' share exactly, by counting crossings along the lattice line through it, and only
   the open faces by their solid angles. Since |w| is used, a mesh whose faces all point
   inwards gives the same field.
@@ -37,7 +37,7 @@ from . import voronoi
 from .distance.exact import edt
 from .grid import Grid
 from .parallel import map_chunks
-from .triangles import Triangles, _closest, _pair_d2, check_mesh, unit
+from .triangles import Triangles, _closest, _pair_d2, check_mesh, crossed_faces, unit
 from .winding import _CLUSTER_ABOVE, _centroid_winding, lattice_winding, winding_number, winding_on_lines
 
 _FAR = np.float32(np.inf)
@@ -302,7 +302,15 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     if signed:
         fw = weld(v, f)
         parts = connected_parts(fw)
-        wc, cut = _centroid_winding(tri, parts)
+        wc = _centroid_winding(tri)
+        # Faces met by another face (self-intersections, overlapping objects) have no one
+        # winding number on each side. One part with every centroid on a clean closed
+        # surface (w = +-1/2) has none; several such parts can meet only across parts.
+        clean = bool((np.abs(np.abs(wc) - 0.5) < 0.1).all())
+        if clean and parts.max() == 0:
+            cut = np.zeros(len(tri), dtype=bool)
+        else:
+            cut = crossed_faces(tri, fw, parts, across=clean)
         # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
         # Near an open rim (w_t off every k + 1/2; nested closed parts give 3/2 and are

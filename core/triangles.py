@@ -164,3 +164,93 @@ def _pair_d2(tri, ids, px, py, pz):
     face = h * h * tri.inv_nn[ids]
     out = np.where(inside, np.minimum(face, best), best)
     return np.maximum(out, 0.0)
+
+
+_BOX_PAIRS = 1 << 20  # candidate pairs of the sweep per chunk
+
+
+def crossed_faces(tri, f, part=None, across=False):
+    """Per triangle: whether another triangle that shares no vertex with it meets it.
+
+    ``f`` indexes vertices by position (``core.mesh.weld``), so neighbours across an edge
+    or a vertex are left out however the file shares vertices. ``across``: only triangles
+    of another connected part (``part``) count. Candidates are pairs whose boxes overlap
+    (a sweep along the mesh's longest axis); two triangles not in one plane meet iff an
+    edge of one meets the other (an end of their common segment on the planes' line lies
+    on an edge of one of them, inside the other), and a segment meets a triangle iff its
+    ends are not strictly on one side of the plane and the point where it crosses is
+    inside or on the triangle's edges. Coplanar pairs whose boxes overlap count as
+    meeting, and so do touching ones: a false "yes" only makes voxels ask for their own
+    winding number.
+    """
+    m = len(tri)
+    out = np.zeros(m, dtype=bool)
+    if m < 2:
+        return out
+    lo, hi = tri.verts.min(axis=1), tri.verts.max(axis=1)
+    axis = int(np.argmax(hi.max(axis=0) - lo.min(axis=0)))
+    order = np.argsort(lo[:, axis], kind="stable")
+    lo, hi = lo[order], hi[order]  # sorted by the sweep axis; rows of ``order``
+    end = np.searchsorted(lo[:, axis], hi[:, axis], "right")
+    count = np.maximum(end - np.arange(m) - 1, 0)  # later boxes starting within this one
+    csum = np.cumsum(count)
+    others = [np.ascontiguousarray(lo[:, k]) for k in range(3) if k != axis], \
+        [np.ascontiguousarray(hi[:, k]) for k in range(3) if k != axis]
+    start = 0
+    while start < m:
+        stop = max(int(np.searchsorted(csum, (csum[start - 1] if start else 0) + _BOX_PAIRS, "right")), start + 1)
+        c = count[start:stop]
+        i = np.repeat(np.arange(start, stop), c)
+        j = i + 1 + np.arange(i.size) - np.repeat(np.cumsum(c) - c, c)
+        for low, high in zip(*others):  # one axis at a time: 1-D gathers, fewer pairs each
+            keep = (low[i] <= high[j]) & (low[j] <= high[i])
+            i, j = i[keep], j[keep]
+        a, b = order[i], order[j]
+        keep = ~(f[a][:, :, None] == f[b][:, None, :]).any(axis=(1, 2))
+        if across:
+            keep &= part[a] != part[b]
+        a, b = a[keep], b[keep]
+        hit = _faces_meet(tri, a, b)
+        out[a[hit]] = True
+        out[b[hit]] = True
+        start = stop
+    return out
+
+
+def _faces_meet(tri, a, b):
+    """Whether triangles a and b (paired rows) meet; coplanar pairs count as meeting."""
+    V, W = tri.verts[a], tri.verts[b]
+    na, nb = tri.n[a], tri.n[b]
+    sa = np.einsum("kj,kij->ki", nb, V - W[:, :1])  # a's corners against b's plane
+    sb = np.einsum("kj,kij->ki", na, W - V[:, :1])
+    scale = np.abs(sa).max(axis=1) + np.abs(sb).max(axis=1)
+    flat = (np.abs(sa).max(axis=1) <= 1e-12 * scale) | (np.abs(sb).max(axis=1) <= 1e-12 * scale) | \
+        tri.flat[a] | tri.flat[b]
+    apart = (sa > 0).all(axis=1) | (sa < 0).all(axis=1) | (sb > 0).all(axis=1) | (sb < 0).all(axis=1)
+    meet = flat & ~apart
+    test = ~flat & ~apart
+    if test.any():
+        t = np.flatnonzero(test)
+        meet[t] = _edges_meet(V[t], W[t], sa[t], nb[t]) | _edges_meet(W[t], V[t], sb[t], na[t])
+    return meet
+
+
+def _edges_meet(V, W, s, n):
+    """Whether any edge of triangles V meets triangles W (plane normal n; s: V's corners'
+    signed heights over W's plane, times |n|)."""
+    hit = np.zeros(V.shape[0], dtype=bool)
+    size = np.concatenate([V, W], axis=1)
+    size = (size.max(axis=1) - size.min(axis=1)).max(axis=1)
+    slack = np.sqrt(np.einsum("kj,kj->k", n, n)) * size * size
+    for i in range(3):
+        s0, s1 = s[:, i], s[:, (i + 1) % 3]
+        cross = (s0 * s1 <= 0) & (s0 != s1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(cross, s0 / (s0 - s1), 0.0)
+        X = V[:, i] + u[:, None] * (V[:, (i + 1) % 3] - V[:, i])
+        inside = cross.copy()
+        for e in range(3):  # on or inside each edge, with slack for X's rounding
+            A, B = W[:, e], W[:, (e + 1) % 3]
+            inside &= np.einsum("kj,kj->k", np.cross(B - A, X - A), n) >= -1e-9 * slack
+        hit |= inside
+    return hit

@@ -182,59 +182,15 @@ _CLUSTER_ABOVE = 600  # faces: above, the sign's winding numbers use the tree (m
 # about 30 ns a point-triangle pair, the tree 15-55 us a point, so the exact sum wins below ~600)
 
 
-_PROBE_PARTS = 64  # parts: above, every face of a many-part mesh is probed (no box test)
-
-
-def _centroid_winding(tri, part=None):
-    """Winding number at each triangle's centroid (from all the other triangles), and
-    whether the triangle is cut by another part of the mesh: points inside it near its
-    corners or edge midpoints see a winding number other than its centroid's
-    (self-intersections, overlapping objects). Interior points, not vertices: at a vertex
-    even a closed mesh gives the corner's solid-angle fraction, not 1/2; anywhere inside a
-    face a clean closed surface gives 1/2 exactly. ``part``: each face's connected part."""
-    m = len(tri)
-    own = np.arange(m)
-    part = np.zeros(m, dtype=np.intp) if part is None else np.asarray(part)
+def _centroid_winding(tri):
+    """Winding number at each triangle's centroid, from all the other triangles. Interior
+    points, not vertices: at a vertex even a closed mesh gives the corner's solid-angle
+    fraction, not 1/2; anywhere inside a face a clean closed surface gives 1/2 exactly."""
     # Clustered (fast) winding numbers above _CLUSTER_ABOVE faces: these values only meet
-    # thresholds (|w| > 1/2 for the side, a change of 1/4 for a cut), and the dipole far
+    # thresholds (|w| > 1/2 for the side, 0.1 off k + 1/2 for a rim), and the dipole far
     # field stays well within those margins of the exact sum on real meshes (tested
     # against the exact sum; README's mesh section gives the figures).
-    wc = winding_number(tri, tri.centroid, exclude=own, exact_below=_CLUSTER_ABOVE)
-    clean = np.abs(np.abs(wc) - 0.5) < 0.1
-    probe = _near_other_parts(tri, part) if clean.all() else np.ones(m, dtype=bool)
-    # One part with every centroid on a clean, closed surface (w = +-1/2): nothing overlaps
-    # it and nothing is probed. Several parts may overlap by less than a triangle (a pawn's
-    # head resting in its neck cuts the fan at its pole between 0.8 and 0.9 of the way to
-    # the corner), so faces whose box meets another part's are probed. Points 0.95 of the
-    # way to each corner and next to each edge's midpoint: a cut that leaves the centroid on
-    # one side puts one of them on the other, unless it only clips a corner's last 5 % or
-    # crosses the face away from corners and midpoints (a small part poking through a large
-    # face's middle; that would take triangle-triangle tests).
-    cut = np.zeros(m, dtype=bool)
-    if probe.any():
-        V = tri.verts[probe]
-        near_corner = 0.95 * V + 0.025 * (V.sum(axis=1, keepdims=True) - V)
-        near_midpoint = 0.49 * (V + np.roll(V, -1, axis=1)) + 0.02 * np.roll(V, -2, axis=1)
-        probes = np.concatenate([near_corner, near_midpoint], axis=1)  # (k, 6, 3)
-        wk = winding_number(tri, probes.reshape(-1, 3), exclude=np.repeat(own[probe], 6),
-                            exact_below=_CLUSTER_ABOVE).reshape(-1, 6)
-        cut[probe] = np.abs(wk - wc[probe, None]).max(axis=1) > 0.25
-    return wc, cut
-
-
-def _near_other_parts(tri, part):
-    """Faces whose bounding box meets the bounding box of another connected part."""
-    n = int(part.max()) + 1 if part.size else 0
-    if n < 2:
-        return np.zeros(len(tri), dtype=bool)
-    if n > _PROBE_PARTS:
-        return np.ones(len(tri), dtype=bool)
-    lo, hi = tri.verts.min(axis=1), tri.verts.max(axis=1)
-    plo = np.stack([lo[part == k].min(axis=0) for k in range(n)])
-    phi = np.stack([hi[part == k].max(axis=0) for k in range(n)])
-    meets = np.all((lo[:, None] <= phi[None]) & (hi[:, None] >= plo[None]), axis=2)  # (m, parts)
-    meets[np.arange(len(tri)), part] = False
-    return meets.any(axis=1)
+    return winding_number(tri, tri.centroid, exclude=np.arange(len(tri)), exact_below=_CLUSTER_ABOVE)
 
 
 _CANDIDATES = 1 << 21  # triangle-line pairs per chunk of the crossing scan

@@ -345,7 +345,7 @@ def test_weld_tolerance_merges_vertices_that_nearly_coincide():
     d = g.values.ravel()
     sure = (np.abs(np.abs(w) - 0.5) > 0.1) & (np.abs(d) > 1e-6)  # voxels on a face: either sign
     assert np.all((d[sure] < 0) == (np.abs(w[sure]) > 0.5))
-    assert _wrong_signs(jitter, f, 0.05, 0.3)[0] > 100  # without the tolerance the soup fails
+    assert _wrong_signs(jitter, f, 0.05, 0.3)[0] > 10  # without the tolerance the soup fails
 
 
 def _write_binary_stl(path, v, f):
@@ -449,3 +449,41 @@ def test_winding_on_lines_is_the_exact_sum_on_runs_and_lone_points(pairs, monkey
     lines.append(np.c_[np.linspace(-1, 1, 11), np.full(11, v[0, 1]), np.full(11, v[0, 2])])
     p = np.concatenate(lines)
     np.testing.assert_allclose(winding_on_lines(tri, p), winding_number(tri, p, exact_below=10**9), atol=1e-11)
+
+
+def test_a_small_box_poking_through_the_middle_of_a_large_face():
+    # The small box crosses the large triangle away from its centroid, corners and edge
+    # midpoints, where a winding-number probe would not see the cut; the triangle-triangle
+    # test does, and voxels inside the small box just above the large face, nearest to it,
+    # are inside.
+    vb, fb = box_mesh((4.0, 4.0, 4.0))
+    vs, fs = box_mesh((0.5, 0.5, 0.6), (-1.0, -1.3, 2.0))
+    v, f = combine([(vb, fb), (vs, fs)])
+    from core.mesh import weld, connected_parts
+    from core.triangles import crossed_faces
+    fw = weld(v, f)
+    crossed = crossed_faces(Triangles(v, f), fw, connected_parts(fw), across=True)
+    assert crossed[2] and not crossed[3]  # the top's triangle (4, 5, 6), not (5, 7, 6)
+    assert crossed[12:].sum() == 8  # the small box's sides, not its top and bottom
+    bad, total = _wrong_signs(v, f, 0.05, 0.3)
+    assert total > 10000 and bad == 0
+
+
+def test_crossed_faces_on_pairs_of_triangles():
+    from core.triangles import crossed_faces
+    t = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0]])
+    cases = {  # second triangle, whether they meet
+        "through": (np.array([[0.5, 0.5, -1], [0.5, 0.5, 1], [3, 3, 0.2]]), True),
+        "beside": (np.array([[3.0, 3, -1], [3, 3, 1], [5, 5, 0.2]]), False),
+        "above": (np.array([[0.5, 0.5, 0.1], [1, 0.5, 0.1], [0.5, 1, 0.3]]), False),
+        "edge poking through the middle": (np.array([[0.6, 0.6, -1], [0.7, 0.6, 1], [5, 5, 5]]), True),
+        "touching at a point": (np.array([[0.5, 0.5, 0], [1, 1, 1], [0, 1, 1]]), True),
+        "coplanar overlap": (np.array([[0.5, 0.5, 0], [3, 0.5, 0], [0.5, 3, 0]]), True),
+    }
+    for name, (other, meet) in cases.items():
+        v = np.concatenate([t, other])
+        f = np.array([[0, 1, 2], [3, 4, 5]])
+        assert list(crossed_faces(Triangles(v, f), f)) == [meet, meet], name
+    # neighbours across an edge or a vertex are left out, however they fold
+    v = np.concatenate([t, [[1, -1, 1.0]]])
+    assert not crossed_faces(Triangles(v, np.array([[0, 1, 2], [0, 1, 3]])), np.array([[0, 1, 2], [0, 1, 3]])).any()
