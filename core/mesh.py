@@ -4,25 +4,28 @@ The paper voxelises meshes and runs a distance transform (Sect. 3.1); we measure
 distance to the triangles themselves, only where the hypertexture can reach:
 
 * **Band.** Every voxel within ``band`` of the surface gets its exact Euclidean distance
-  to the nearest triangle (point-triangle distance over all Voronoi regions: face, edges,
-  vertices; a zero-area triangle falls back to its edges, a repeated vertex to a point).
-  The candidates for a voxel are the triangles whose face, edge or vertex Voronoi region
-  holds it (``core.voronoi``: prisms, wedges and cones scan-converted along lattice
-  lines), so a voxel is visited about once per feature near it and the work grows with
-  the band's volume, not with that volume times the triangles around each voxel.
+  to the nearest triangle, to the float32 rounding of its square (a unit in the last
+  place of the float32 field). The candidates for a voxel are the features (face, edge,
+  vertex) whose Voronoi region holds it (``core.voronoi``: prisms, wedges and cones
+  scan-converted along lattice lines), each with its distance to the feature's plane,
+  line or point, which is the triangle's there; a zero-area triangle falls back to its
+  edges, a repeated vertex to a point. A voxel is visited about once per feature near it
+  and the work grows with the band's volume, not with that volume times the triangles
+  around each voxel. The nearest candidate's feature also gives the side for the sign.
 * **Sign.** Inside is where the generalized winding number w (Jacobson et al., "Robust
   inside-outside segmentation using generalized winding numbers", SIGGRAPH 2013) has
   |w| > 1/2. Next to the surface w jumps by one across it, so for a band voxel p with
   nearest point q on triangle t we take w(p) = w_t - side/2, where w_t is the winding
   number at t's centroid from all other triangles and side = sign((p - q) . N), N the
-  angle-weighted pseudonormal of q's face, edge or vertex (Baerentzen & Aanaes 2005).
+  angle-weighted pseudonormal of q's face, edge or vertex (Baerentzen & Aanaes 2005),
+  the feature the band's nearest candidate came from.
   For a closed mesh w_t = 1/2 and this is the pseudonormal sign; for open meshes it is
   the winding number's answer. Where the nearest triangle is met by another triangle (self-
   intersections, overlapping objects: ``crossed_faces``, exact triangle-triangle tests),
-  or near an open rim, w is evaluated at the voxel itself: the closed
-  parts' share exactly, by counting crossings along the lattice line through it, and only
-  the open faces by their solid angles. Since |w| is used, a mesh whose faces all point
-  inwards gives the same field.
+  or near an open rim, w is evaluated at the voxel itself: the closed parts' share
+  exactly, by counting crossings along the lattice line through it, and only the open
+  faces by their solid angles (summed along the voxel's lattice line). Since |w| is used,
+  a mesh whose faces all point inwards gives the same field.
 * **Beyond the band** a voxel takes the sign of its nearest band voxel (city-block
   propagation, exact in integers) and the magnitude ``band``, which is a lower bound of
   its true distance (safe for sphere tracing).
@@ -41,29 +44,36 @@ from .triangles import Triangles, _closest, _pair_d2, check_mesh, crossed_faces,
 from .winding import _CLUSTER_ABOVE, _centroid_winding, lattice_winding, winding_number, winding_on_lines
 
 _FAR = np.float32(np.inf)
+_LINES_BELOW = 1024  # open faces: up to this many, asking voxels sum them exactly along lattice
+# lines (measured: about 25 ns a voxel-face pair on two threads, as fast as the tree on Suzanne's 968)
 
 
 # ------------------------------------------------------------------- banded distance
 
 
 class _Scatter:
-    """Keeps, per voxel, the nearest candidate triangle: (float32 d2 bits << 32) | triangle."""
+    """Keeps, per voxel, the nearest candidate: (float32 d2 bits << 32) | (triangle << 3 | feature),
+    the feature as ``Regions.code`` (7: not known, a region's margin)."""
+
+    UNKNOWN = 7
 
     def __init__(self, size):
         self.key = np.full(size, np.iinfo(np.uint64).max, dtype=np.uint64)
         self.lock = threading.Lock()  # np.minimum.at is not safe against concurrent writers
 
-    def add(self, flat, d2, tri_ids):
+    def add(self, flat, d2, tri_ids, codes):
         bits = d2.astype(np.float32).view(np.uint32).astype(np.uint64)
-        keys = (bits << np.uint64(32)) | tri_ids.astype(np.uint64)
+        keys = (bits << np.uint64(32)) | (tri_ids.astype(np.uint64) << np.uint64(3)) | codes.astype(np.uint64)
         with self.lock:
             np.minimum.at(self.key, flat, keys)
 
     def nearest(self):
-        """Per voxel: whether any candidate came, the nearest one's triangle and float32 d2."""
+        """Per voxel: whether any candidate came, the nearest one's triangle, its feature
+        and its float32 d2."""
         hit = self.key != np.iinfo(np.uint64).max
+        low = (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64)
         d2 = (self.key >> np.uint64(32)).astype(np.uint32).view(np.float32)
-        return hit, (self.key & np.uint64(0xFFFFFFFF)).astype(np.int64), d2
+        return hit, low >> 3, (low & 7).astype(np.int8), d2
 
 
 def _visit(tri, f, grid, band, scatter, tick=None):
@@ -82,14 +92,15 @@ def _visit(tri, f, grid, band, scatter, tick=None):
 
     def run(job, reg):
         rows, flat, d2, margin = job()
-        t = reg.tri[rows]
+        t, code = reg.tri[rows], reg.code[rows]
         d2 *= h * h
         if margin.any():
             i = np.flatnonzero(margin)
             w = grid.index_to_world(np.stack(np.unravel_index(flat[i], grid.shape), axis=1).astype(np.float64))
             d2[i] = _pair_d2(tri, t[i], w[:, 0], w[:, 1], w[:, 2])
+            code[i] = _Scatter.UNKNOWN
         ok = d2 <= band * band
-        scatter.add(flat[ok], d2[ok], t[ok])
+        scatter.add(flat[ok], d2[ok], t[ok], code[ok])
 
     jobs = [(job, reg) for reg in groups for job in voronoi.scan(reg, grid.shape[::-1])]
     map_chunks(lambda jr: run(*jr), jobs, tick=tick)
@@ -290,13 +301,11 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     scatter = _Scatter(nvox)
     tick = (lambda x: progress(0.7 * x)) if progress is not None else None
     _visit(tri, f, grid, band, scatter, tick)
-    hit, near_tri, near_d2 = scatter.nearest()
+    hit, near_tri, near_code, near_d2 = scatter.nearest()
     flat = np.flatnonzero(hit)
-    t = near_tri[flat]
-    # A voxel whose sign comes from its own winding number needs only its distance: the
-    # scatter's, the float32 rounding of the exact squared distance (so within a unit in
-    # the last place of the float32 field). The rest take their nearest point's offset and
-    # feature too, for the pseudonormal side, from one exact query.
+    t, code = near_tri[flat], near_code[flat]
+    # The distance is the scatter's: the float32 rounding of the exact squared distance, so
+    # within a unit in the last place of the float32 field.
     dist = np.sqrt(near_d2[flat].astype(np.float64))
     ask = np.zeros(flat.size, dtype=bool)
     if signed:
@@ -324,10 +333,6 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         odd = cut[t]
         rim = np.abs(wc % 1.0 - 0.5) > (0.1 if len(tri) > _CLUSTER_ABOVE else 1e-3)
         ask = (odd & (dist <= 2.0 * grid.spacing[0])) | (rim[t] & (dist > 1e-3 * grid.spacing[0]))
-    own = np.flatnonzero(~ask)
-    p = grid.index_to_world(np.stack(np.unravel_index(flat[own], shp), axis=1).astype(np.float64))
-    d2, toward, region = _closest(tri, t[own], p)
-    dist[own] = np.sqrt(d2)
     out = np.full(nvox, np.float32(band))
     out[flat] = dist
     if progress is not None:
@@ -341,15 +346,9 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
     if signed:
         if progress is not None:
             progress(0.9)
-        fn, en, vn = _pseudonormals(v, fw, tri)
-        to = t[own]
-        N = np.where((region == 0)[:, None], fn[to], 0.0)
-        e = (region >= 1) & (region <= 3)
-        N[e] = en[to[e], region[e] - 1]
-        c = region >= 4
-        N[c] = vn[to[c], region[c] - 4]
+        own = np.flatnonzero(~ask)
         w = np.empty(flat.size)
-        w[own] = wc[to] - 0.5 * np.sign(np.einsum("ij,ij->i", toward, N))
+        w[own] = wc[t[own]] - 0.5 * _side(tri, v, fw, grid, flat[own], t[own], code[own])
         if ask.any():
             mine = flat[ask]
             w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, mine,
@@ -363,6 +362,29 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         np.negative(out, out=out, where=inside)
     grid.values = out.reshape(shp)
     return grid
+
+
+def _side(tri, v, fw, grid, flat, t, code):
+    """Which side of the surface voxels ``flat`` lie on, +-1 (0 on it): the sign of
+    (p - q) . N, q the nearest point on the voxel's nearest feature (``code`` of triangle
+    ``t``, as the scatter kept it) and N that feature's angle-weighted pseudonormal
+    (Baerentzen & Aanaes). N is normal to its feature (a face's normal, a sum of the face
+    normals at an edge), so any point of the feature serves as q: its first corner. Where
+    the feature is not known (a region's margin) one exact query finds it."""
+    fn, en, vn = _pseudonormals(v, fw, tri)
+    p = grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
+    unknown = np.flatnonzero(code == _Scatter.UNKNOWN)
+    code = code.astype(np.int64)
+    if unknown.size:
+        code[unknown] = _closest(tri, t[unknown], p[unknown])[2]
+    corner = np.where(code == 0, 0, (code - 1) % 3)  # an edge i starts at corner i; corner 4 + i is i
+    N = fn[t]
+    edge = (code >= 1) & (code <= 3)
+    N[edge] = en[t[edge], code[edge] - 1]
+    vert = code >= 4
+    N[vert] = vn[t[vert], code[vert] - 4]
+    q = tri.verts[t, corner]
+    return np.sign(np.einsum("ij,ij->i", p - q, N))
 
 
 def _voxel_winding(tri, v, f, closed, grid, flat, p):
@@ -380,7 +402,7 @@ def _voxel_winding(tri, v, f, closed, grid, flat, p):
         w += lattice_winding(corners, grid.shape, np.stack(np.unravel_index(flat, grid.shape), axis=1))
     if not closed.all():
         sheets = tri if not closed.any() else Triangles(v, f[~closed])
-        if len(sheets) <= _CLUSTER_ABOVE:
+        if len(sheets) <= _LINES_BELOW:
             w += winding_on_lines(sheets, p)
         else:
             w += winding_number(sheets, p, exact_below=_CLUSTER_ABOVE)
