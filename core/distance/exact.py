@@ -23,8 +23,9 @@ _CHUNK_VOXELS = 5 << 19
 def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
     """Lower envelope along axis 0 of ``f`` (n + 1, L), all L lines at once, into ``dst``.
 
-    dst[p, l] = min_q f[q, l] + w**2 (p - q)**2 (cast to dst's dtype; ``_BIG`` -> inf when
-    dst is float32). ``f`` has one extra leading row (ignored), so that it shares row
+    dst[p, l] = min_q f[q, l] + w**2 (p - q)**2, cast to dst's dtype. Every line must hold a
+    site (a value below ``_BIG``), so every result is finite. ``f`` has one extra leading
+    row (ignored), so that it shares row
     numbers with the stacks below. Every position q pushes its parabola (``_BIG`` stands in for "no
     site", so no line ever skips), which lets the stacks be linked lists in
     position-major logs: parabola q lives in row q + 1 (left boundary ``z``, the row of
@@ -61,10 +62,11 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
             ii, at = ii[keep], at[keep]
     # Read back from the top: each line's top parabola (row), its boundary and its value at
     # the apex, kept apart so that only lines that pop read the logs.
+    # Every line here has a site (the callers pass only such lines), so no value is _BIG.
     top = np.full(L, n, dtype=np.int16)
     ztop, ftop = z[n].copy(), f[n].copy()
     ff = f.ravel()
-    to_inf = dst.dtype != np.float64
+    d = np.empty(L, dtype=work)
     for p in range(n - 1, -1, -1):
         ii = np.flatnonzero(p <= ztop)
         while ii.size:
@@ -75,12 +77,10 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
             zi = zf[at]
             ztop[ii] = zi
             ii = ii[p <= zi]
-        d = ((p + 1) - top).astype(work)
-        d *= d
+        np.subtract(p + 1, top, out=d, casting="unsafe")
+        np.square(d, out=d)
         d *= w2
         d += ftop
-        if to_inf:
-            d[d >= _BIG * 0.5] = np.inf
         dst[p] = d.reshape(dst.shape[1:])
 
 
