@@ -320,7 +320,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
             cut = np.zeros(len(tri), dtype=bool)
         else:
             cut = crossed_faces(tri, fw, parts, across=clean)
-        # Nearest triangle crossed by another part: ask the voxel itself, in a thin layer
+        # Nearest triangle met by another triangle: ask the voxel itself, in a thin layer
         # (two voxels); the rest of such voxels take the sign propagated from neighbours.
         # Near an open rim (w_t off every k + 1/2; nested closed parts give 3/2 and are
         # fine) the triangle's own solid angle seen from a voxel a few cells out is well
