@@ -76,6 +76,11 @@ class _Scatter:
         return hit, low >> 3, (low & 7).astype(np.int8), d2
 
 
+def _voxel_points(grid, flat):
+    """World (x, y, z) centres of the voxels at flat indices ``flat``."""
+    return grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
+
+
 def _visit(tri, f, grid, band, scatter, tick=None):
     """Every voxel within ``band`` of the mesh, with candidate triangles, into ``scatter``.
 
@@ -96,7 +101,7 @@ def _visit(tri, f, grid, band, scatter, tick=None):
         d2 *= h * h
         if margin.any():
             i = np.flatnonzero(margin)
-            w = grid.index_to_world(np.stack(np.unravel_index(flat[i], grid.shape), axis=1).astype(np.float64))
+            w = _voxel_points(grid, flat[i])
             d2[i] = _pair_d2(tri, t[i], w[:, 0], w[:, 1], w[:, 2])
             code[i] = _Scatter.UNKNOWN
         ok = d2 <= band * band
@@ -351,8 +356,7 @@ def mesh_distance_field(vertices, faces, voxel_size, band, signed=True, bounds=N
         w[own] = wc[t[own]] - 0.5 * _side(tri, v, fw, grid, flat[own], t[own], code[own])
         if ask.any():
             mine = flat[ask]
-            w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, mine,
-                                    grid.index_to_world(np.stack(np.unravel_index(mine, shp), axis=1).astype(np.float64)))
+            w[ask] = _voxel_winding(tri, v, f, closed_faces(fw, parts), grid, mine, _voxel_points(grid, mine))
         inside_band = np.abs(w) > 0.5
         seed_in = np.zeros(nvox, dtype=bool)
         seed_in[flat] = inside_band
@@ -372,7 +376,7 @@ def _side(tri, v, fw, grid, flat, t, code):
     normals at an edge), so any point of the feature serves as q: its first corner. Where
     the feature is not known (a region's margin) one exact query finds it."""
     fn, en, vn = _pseudonormals(v, fw, tri)
-    p = grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
+    p = _voxel_points(grid, flat)
     unknown = np.flatnonzero(code == _Scatter.UNKNOWN)
     code = code.astype(np.int64)
     if unknown.size:

@@ -227,10 +227,10 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
     where that is >= r_outer, D = 0 exactly. Most samples in a fire's envelope end there.
 
     Lit colour models shade with the normal -grad D of the density itself (forward
-    differences of step ``normal_step``, three more density evaluations per sample), so displaced, banded or furred surfaces light as they look;
-    with ``normal_step=None``, or where D is flat (a plateau), the distance field's gradient
-    at the displaced point stands in, and where that vanishes too the sample gets ambient
-    light only (never NaN).
+    differences of step ``normal_step``, three more density evaluations per sample), so
+    displaced, banded or furred surfaces light as they look; with ``normal_step=None``,
+    or where D is flat (a plateau), the distance field's gradient at the displaced point
+    stands in, and where that vanishes too the sample gets ambient light only (never NaN).
     """
     chain = tex["chain"]
     col = tex["colour"]

@@ -281,8 +281,10 @@ def _scan_lines(reg, rows, ilo, ihi, ax, u, v, strides):
         h = slope[rep2] * s + at0[rep2]
         d2 = h * h
     else:  # a line or a point: d2 = A (s - s*)^2 + (its least value), Pythagoras along the line
-        g = -d[:, ax, None] * d  # e_ax minus its part along the axis, written to keep
-        g[:, ax] = d[:, u] ** 2 + d[:, v] ** 2 + (reg.axis[r] == 0).all(axis=1)  # precision
+        # g = e_ax minus its part along the axis; its ax component as d_u^2 + d_v^2 (not
+        # 1 - d_ax^2, which loses precision for lines nearly along the axis); a point: e_ax.
+        g = -d[:, ax, None] * d
+        g[:, ax] = d[:, u] ** 2 + d[:, v] ** 2 + (d == 0).all(axis=1)
         perp = w - dw[:, None] * d  # w's part across the axis, at s = 0
         A = np.einsum("ij,ij->i", g, g)
         with np.errstate(divide="ignore", invalid="ignore"):

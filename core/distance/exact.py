@@ -25,14 +25,13 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
 
     dst[p, l] = min_q f[q, l] + w**2 (p - q)**2, cast to dst's dtype. Every line must hold a
     site (a value below ``_BIG``), so every result is finite. ``f`` has one extra leading
-    row (ignored), so that it shares row
-    numbers with the stacks below. Every position q pushes its parabola (``_BIG`` stands in for "no
-    site", so no line ever skips), which lets the stacks be linked lists in
-    position-major logs: parabola q lives in row q + 1 (left boundary ``z``, the row of
-    the parabola below it ``below``), so a push is a contiguous row write and the apex is
-    the row number minus one. Row 0 is a sentinel at apex -1 that every real parabola
-    beats; its boundary is NaN, so the pop test ``s <= z`` never removes it. The
-    envelope is read back from the top, p descending.
+    row (ignored), so that it shares row numbers with the stacks below. Every position q
+    pushes its parabola (``_BIG`` stands in for "no site", so no line ever skips), which
+    lets the stacks be linked lists in position-major logs: parabola q lives in row q + 1
+    (left boundary ``z``, the row of the parabola below it ``below``), so a push is a
+    contiguous row write and the apex is the row number minus one. Row 0 is a sentinel at
+    apex -1 that every real parabola beats; its boundary is NaN, so the pop test
+    ``s <= z`` never removes it. The envelope is read back from the top, p descending.
     """
     n, L = f.shape[0] - 1, f.shape[1]
     w2 = work(w * w)
@@ -62,7 +61,6 @@ def _envelope_lines(f, w, dst, scratch=None, work=np.float64):
             ii, at = ii[keep], at[keep]
     # Read back from the top: each line's top parabola (row), its boundary and its value at
     # the apex, kept apart so that only lines that pop read the logs.
-    # Every line here has a site (the callers pass only such lines), so no value is _BIG.
     top = np.full(L, n, dtype=np.int16)
     ztop, ftop = z[n].copy(), f[n].copy()
     ff = f.ravel()
