@@ -64,6 +64,29 @@ def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing):
     assert np.array_equal(ours, np.sqrt(sq) * np.float32(unit))
 
 
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.5, 3.2, 3.2)])
+def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
+    """Sites in a few separated clusters leave whole rows, runs of rows and whole chunks
+    without a site (each chunk's envelope then starts at its first row with a site, and
+    empty rows inside a run are "no site"); small chunks make many such crops."""
+    from core.distance import exact
+    monkeypatch.setattr(exact, "_CHUNK_VOXELS", 3000)
+    mask = np.zeros((23, 41, 37), dtype=bool)
+    mask[2:5, 3:6, 30:34] = rng.random((3, 3, 4)) < 0.5
+    mask[15:21, 30:39, 2:9] = rng.random((6, 9, 7)) < 0.05
+    mask[11, 20, 18] = mask[0, 40, 0] = True
+    ours = exact.edt(mask, spacing).astype(np.float64) ** 2
+    ref = ndi.distance_transform_edt(~mask, sampling=spacing) ** 2
+    ints = exact.integer_weights(spacing, mask.shape)
+    if ints is not None:  # whole units: bit for bit
+        unit2 = float(ints[1]) ** 2
+        assert np.array_equal(np.round(ours / unit2), np.round(ref / unit2))
+    else:
+        np.testing.assert_allclose(ours, ref, rtol=1e-6)
+    np.testing.assert_array_equal(exact.edt_squared(mask, spacing) == 0, mask)
+    np.testing.assert_allclose(exact.edt_squared(mask, spacing), ref, rtol=1e-12, atol=1e-9)
+
+
 def test_integer_weights_are_refused_where_float32_would_round():
     from core.distance.exact import integer_weights
     assert integer_weights((1.5, 3.2, 3.2), (93, 64, 64)) is None    # 4 k n**2 reaches 2**24
