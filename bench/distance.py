@@ -1,6 +1,6 @@
 """Distance transforms: speed against error, the paper's Table 1/2 columns (and more).
 
-    python bench/distance.py [--volume cthead|cthead-aniso|shell|ball|all] [--quick]
+    python bench/distance.py [--volume cthead|cthead-aniso|headsq|shell|ball|all] [--quick]
 
 For each method: execution time (best of a few runs in this process), time relative to
 our exact transform and to scipy.ndimage.distance_transform_edt (run here, same input),
@@ -64,6 +64,14 @@ def volumes(which):
                 out.append(("UNC CThead, file spacing 2:1:1 (z:y:x)", mask, tuple(g.spacing), False))
         else:
             print(f"(skipping CThead: {p} not found)")
+    if which in ("headsq", "all"):
+        p = DATA / "vtk_headsq.nhdr"
+        if p.exists():
+            g = read_nrrd(p)
+            out.append(("VTK headsq 64x64x93 (16-bit), f >= 1000, file spacing 1.5:3.2:3.2",
+                        segment(g.values, 1000.0), tuple(g.spacing), False))
+        else:
+            print(f"(skipping headsq: {p} not found)")
     if which in ("shell", "all"):
         out.append(("synthetic shell 113x256x256 (seed 0)", shell(), (1.0, 1.0, 1.0), False))
     if which in ("ball", "all"):
@@ -159,7 +167,7 @@ def pipelines(mask, spacing, rep):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "shell", "ball", "all"])
+    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "headsq", "shell", "ball", "all"])
     ap.add_argument("--quick", action="store_true", help="one run per method, no EVDT")
     ap.add_argument("--bands", default="2,4,8", help="band widths in voxels for the banded exact rows")
     args = ap.parse_args()

@@ -51,12 +51,15 @@ def test_float32_isotropic_path_is_bitwise_exact(rng, h):
     assert np.array_equal(ours, np.sqrt(sq) * np.float32(h))
 
 
-@pytest.mark.parametrize("spacing", [(2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1.0, 3.0, 1.0)])
-def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing):
-    """Squared spacings that are integer multiples of one unit (2:1:1, decimals): the float32
-    envelopes give the exact integer squared distances in that unit."""
+@pytest.mark.parametrize("spacing, shape", [((2.0, 1.0, 1.0), (30, 40, 50)), ((0.7, 1.3, 2.9), (30, 40, 50)),
+                                            ((1.0, 3.0, 1.0), (30, 40, 50)), ((1.5, 3.2, 3.2), (30, 40, 50)),
+                                            ((1.5, 3.2, 3.2), (6, 90, 24))])
+def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing, shape):
+    """Squared spacings that are integer multiples of one unit (2:1:1, decimals, the VTK
+    head's 225:1024:1024 in units of 0.1, the last case just inside the rounding bound
+    along y): the float32 envelopes give the exact integer squared distances in that unit."""
     from core.distance.exact import edt, integer_weights
-    mask = rng.random((30, 40, 50)) < 0.01
+    mask = rng.random(shape) < 0.01
     k, unit = integer_weights(spacing, mask.shape)
     assert np.allclose(k * unit ** 2, np.square(spacing))
     ours = edt(mask, spacing)
@@ -89,8 +92,10 @@ def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
 
 def test_integer_weights_are_refused_where_float32_would_round():
     from core.distance.exact import integer_weights
-    assert integer_weights((1.5, 3.2, 3.2), (93, 64, 64)) is None    # 4 k n**2 reaches 2**24
-    assert integer_weights((1, 1, 1), (2100, 8, 8)) is None           # too long an axis
+    assert integer_weights((1.5, 3.2, 3.2), (4, 91, 8)) is None       # 2 k n**2 reaches 2**24
+    assert integer_weights((1.5, 3.2, 3.2), (4, 90, 8)) is not None
+    assert integer_weights((1.5, 3.2, 3.2), (93, 64, 64))[0].tolist() == [225, 1024, 1024]
+    assert integer_weights((1, 1, 1), (2900, 8, 8)) is None           # too long an axis
     assert integer_weights((1.0, 1.0, np.pi), (8, 8, 8)) is None      # no small common unit
     assert integer_weights((1, 1, 1), (8, 8, 8))[0].tolist() == [1, 1, 1]
 
@@ -238,7 +243,7 @@ def test_band_crops_to_the_sites_box_without_changing_a_voxel(rng, spacing, monk
 
 @pytest.mark.parametrize("spacing,band,dtype", [((1, 1, 1), 8.0, np.uint8), ((2.0, 1.0, 1.0), 6.0, np.uint8),
                                                 ((2.0, 1.0, 0.5), 8.0, np.uint16), ((0.7, 1.3, 2.9), 2.5, np.uint16),
-                                                ((1.5, 3.2, 3.2), 6.0, None)])
+                                                ((1.5, 3.2, 3.2), 6.0, np.uint16), ((1.0, 1.0, np.pi), 3.0, None)])
 def test_band_passes_in_whole_units_agree_with_float32(rng, spacing, band, dtype, monkeypatch):
     """Squared spacings that are whole multiples of one unit run the band in uint8/uint16:
     the same voxels as the float32 passes (to float32's rounding where the unit is not 1)."""

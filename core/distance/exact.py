@@ -175,10 +175,19 @@ def _row_squared(sites, wx2, dtype):
     step = max(1, (_CHUNK_VOXELS // 8) // max(1, sites[0].size))
     none = np.inf if dtype == np.float32 else _BIG
     far = (1 << 13) if sites.shape[-1] < 8000 else (1 << 29)
+    table = None
+    if far < (1 << 14):  # short rows: a table of the values, made by the same products
+        table = np.arange(far + 1, dtype=dtype)
+        table *= table
+        table *= dtype(wx2)
+        table[far] = none
 
     def rows(z0):
         blk = f[z0:z0 + step]
         d = _row_index_distance(sites[z0:z0 + step], far)
+        if table is not None:
+            np.take(table, d, out=blk, mode="clip")  # d <= far: "clip" skips a checked copy
+            return
         np.multiply(d, dtype(1), out=blk, casting="unsafe")
         np.multiply(blk, blk, out=blk)
         blk *= dtype(wx2)  # integer weights stay exact: the square first, then the weight
@@ -201,23 +210,28 @@ def edt_squared(sites, spacing):
     return f
 
 
-def integer_weights(spacing, shape, max_denominator=64):
+def integer_weights(spacing, shape, max_denominator=1024):
     """Integer weights k (z, y, x) and a length u with spacing**2 = k u**2, when float32
     envelopes are exact for them; else None.
 
     In units of u every squared distance is an integer sum of k_i d_i**2, which float32 holds
-    exactly below 2**24, and along an axis of weight k and n voxels a parabola intersection
-    is a ratio of such integers with a denominator at most 2 k n: a non-integer one lies at
-    least 1/(2 k n) from every integer, more than float32's rounding of it (2n 2**-24 within
-    the line) when 4 k n**2 < 2**24. Then no voxel is assigned another parabola than in exact
-    arithmetic (``edt``). Equal spacing gives k = 1; 2 : 1 : 1 gives (4, 1, 1).
+    exactly below 2**24. Along an axis of weight k and n voxels the envelopes compare
+    boundaries z = 2 k s (s where one parabola starts to beat another) with each other and
+    with 2 k p at voxels p; z is a ratio of such integers with a denominator below n, so a
+    z that is not a whole number lies at least 1/n from every whole number, and float32
+    rounds z (within the line, |z| < 2 k n) by at most 2 k n 2**-24. When 2 k n**2 < 2**24
+    that is less: a voxel is never assigned another parabola than in exact arithmetic
+    (ties aside, where both give the same value), and two boundaries that round alike are
+    less than 2/n apart, so a parabola popped between them is the least at no voxel.
+    Equal spacing gives k = 1; 2 : 1 : 1 gives (4, 1, 1); the VTK head's 1.5 : 3.2 : 3.2
+    gives (225, 1024, 1024) in units of 0.1.
     """
     ratio = _unit_ratio(spacing, max_denominator)
     if ratio is None:
         return None
     k, den = ratio
     n = np.asarray(shape, dtype=np.float64)
-    if (k * (n - 1) ** 2).sum() >= 2.0 ** 24 or (4 * k * n ** 2).max() >= 2.0 ** 24:
+    if (k * (n - 1) ** 2).sum() >= 2.0 ** 24 or (2 * k * n ** 2).max() >= 2.0 ** 24:
         return None
     return k, float(np.min(spacing)) / np.sqrt(den)
 
@@ -227,11 +241,12 @@ def _unit_ratio(spacing, max_denominator):
     the least den up to ``max_denominator`` that makes them whole; else None."""
     sq = np.asarray(spacing, dtype=np.float64) ** 2
     r = sq / sq.min()
-    for den in range(1, max_denominator + 1):
-        k = np.round(r * den)
-        if np.all(np.abs(r * den - k) <= 1e-9 * k):
-            return k, den
-    return None
+    dens = np.arange(1, max_denominator + 1, dtype=np.float64)[:, None]
+    k = np.round(r * dens)
+    whole = np.flatnonzero(np.all(np.abs(r * dens - k) <= 1e-9 * k, axis=1))
+    if not whole.size:
+        return None
+    return k[whole[0]], int(whole[0]) + 1
 
 
 def edt(sites, spacing):
@@ -315,7 +330,7 @@ def edt_squared_band(sites, spacing, band):
     return f
 
 
-def _band_units(spacing, band, max_denominator=64):
+def _band_units(spacing, band, max_denominator=1024):
     """(k, u**2, beyond, dtype) when spacing**2 = k u**2 with whole k (z, y, x) and every
     partial sum of a band transform fits ``dtype`` (uint8 or uint16): squared distances in
     units of u**2 are then whole numbers, those within the band at most band**2 / u**2, and
@@ -388,10 +403,11 @@ def _row_index_distance(sites, limit):
     i = np.arange(n, dtype=np.int16 if small else np.int32)
     left = np.where(sites, i, -big)
     np.maximum.accumulate(left, axis=-1, out=left)
-    right = np.where(sites[..., ::-1], i[::-1], big)
-    np.minimum.accumulate(right, axis=-1, out=right)
+    right = np.where(sites, i, big)
+    back = right[..., ::-1]  # the nearest site at or after each voxel, in place
+    np.minimum.accumulate(back, axis=-1, out=back)
     np.subtract(i, left, out=left)
-    np.subtract(right[..., ::-1], i, out=right)
+    np.subtract(right, i, out=right)
     np.minimum(left, right, out=left)
     np.minimum(left, limit, out=left)
     return left
