@@ -161,7 +161,7 @@ def pipelines(mask, spacing, rep):
     t_s = timed(scipy_pipe, rep)[0]
     t_o = timed(lambda: distance_field(mask, spacing=spacing), rep)[0]
     t_b = timed(lambda: distance_field(mask, spacing=spacing, band=8 * min(spacing)), rep)[0]
-    print(f"\nwhole signed call from the mask (surface voxels, transform, sign): SciPy's pipeline {t_s:.3f} s, "
+    print(f"\nwhole signed call from the mask (surface voxels, transform, sign; best of {rep}): SciPy's pipeline {t_s:.3f} s, "
           f"ours {t_o:.3f} s ({t_o / t_s:.2f}x), ours with a band of 8 voxels {t_b:.3f} s ({t_b / t_s:.2f}x)")
 
 
@@ -176,7 +176,7 @@ def main():
     print(f"numpy {numpy.__version__}; times are best of {1 if args.quick else 3} runs (EVDT, 8VCVDT: one)")
     for name, mask, spacing, paper in volumes(args.volume):
         run(name, mask, spacing, paper, args.quick, bands)
-        pipelines(mask, spacing, 1 if args.quick else 3)
+        pipelines(mask, spacing, 1 if args.quick else 5)
 
 
 if __name__ == "__main__":
