@@ -67,7 +67,7 @@ def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing, shape):
     assert np.array_equal(ours, np.sqrt(sq) * np.float32(unit))
 
 
-@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.5, 3.2, 3.2)])
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi)])
 def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
     """Sites in a few separated clusters leave whole rows, runs of rows and whole chunks
     without a site (each chunk's envelope then starts at its first row with a site, and
