@@ -3,7 +3,8 @@
     python bench/mesh.py [--quick] [--no-igl]
 
 Rows: an icosphere (analytic field known) at several grid sizes and face counts, and the
-real meshes of ../shared/datasets/meshes. For each: grid, faces, band (voxels), our time,
+real meshes of ../shared/datasets/meshes. For each: grid, faces, band (voxels), our time
+(best of 3, fewer past 10 s, as libigl's),
 max / mean error in voxels inside the band against brute force over all triangles on 2000
 sampled band voxels (and, for the icosphere, against the analytic sphere: the faceting floor),
 the share of wrong signs (against the analytic sign, or the winding number on samples at
@@ -40,13 +41,25 @@ def oracle(v, f, pts):
     return np.array([np.sqrt(_closest(tri, ids, np.repeat(p[None], len(tri), 0))[0].min()) for p in pts])
 
 
+def best_of(fn, runs=3, budget=10.0):
+    """(fastest time, result) of up to ``runs`` calls, fewer once ``budget`` seconds are spent:
+    the machine is shared, and both sides of a comparison get the same treatment."""
+    best, spent, out = np.inf, 0.0, None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = fn()
+        dt = time.perf_counter() - t
+        best, spent = min(best, dt), spent + dt
+        if spent > budget:
+            break
+    return best, out
+
+
 def run_case(name, v, f, n, band_vox, analytic, igl, rng):
     lo, hi = v.min(axis=0), v.max(axis=0)
     h = float((hi - lo).max()) / (n - 2 * band_vox - 1)  # the grid's longest side has n voxels
     band = band_vox * h
-    t = time.perf_counter()
-    g = mesh_distance_field(v, f, h, band)
-    t_ours = time.perf_counter() - t
+    t_ours, g = best_of(lambda: mesh_distance_field(v, f, h, band))
     p = g.index_to_world(np.indices(g.shape).reshape(3, -1).T)
     d = g.values.ravel().astype(np.float64)
     inband = np.abs(d) < band * (1 - 1e-6)
@@ -69,9 +82,7 @@ def run_case(name, v, f, n, band_vox, analytic, igl, rng):
     vox_err = np.abs(dv[inband] - d[inband]).max() / h
     t_igl = ""
     if igl is not None:
-        t = time.perf_counter()
-        igl.point_mesh_squared_distance(p, v, f.astype(np.int64))
-        t_igl = f"{time.perf_counter() - t:.2f}"
+        t_igl = f"{best_of(lambda: igl.point_mesh_squared_distance(p, v, f.astype(np.int64)))[0]:.2f}"
     shape = "x".join(str(s) for s in g.shape[::-1])
     print(f"| {name} | {shape} | {len(f)} | {band_vox} | {t_ours:.2f} | {err.max():.2e} | {err.mean():.2e} | "
           f"{ana} | {100 * sign_err:.3f} | {t_vox:.2f} / {vox_err:.2f} | {t_igl} |", flush=True)
