@@ -90,6 +90,41 @@ def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
     np.testing.assert_allclose(exact.edt_squared(mask, spacing), ref, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.parametrize("axes", [(0, 1, 2), (0, 2, 1), (1, 2, 0)])
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi)])
+@pytest.mark.parametrize("chunk", [None, 3000])
+def test_every_pass_order_gives_the_same_distances(rng, axes, spacing, chunk, monkeypatch):
+    """The 1-D pass along each axis in turn (x, y, z), with the envelopes along the other
+    two, in one chunk and in many: the same squared distances as SciPy's, bit for bit in
+    whole units, and back in the sites' own axis order."""
+    from core.distance import exact
+    monkeypatch.setattr(exact, "_pass_axes", lambda shape: axes)
+    if chunk:
+        monkeypatch.setattr(exact, "_CHUNK_VOXELS", chunk)
+    mask = np.zeros((29, 23, 17), dtype=bool)
+    mask[3:9, 2:20, 4:8] = rng.random((6, 18, 4)) < 0.1
+    mask[20:27, 15:22, 10:16] = rng.random((7, 7, 6)) < 0.05
+    mask[14, 0, 16] = True
+    ref = ndi.distance_transform_edt(~mask, sampling=spacing) ** 2
+    ours = exact.edt(mask, spacing).astype(np.float64) ** 2
+    ints = exact.integer_weights(spacing, mask.shape)
+    if ints is not None:
+        unit2 = float(ints[1]) ** 2
+        assert np.array_equal(np.round(ours / unit2), np.round(ref / unit2))
+    else:
+        np.testing.assert_allclose(ours, ref, rtol=1e-6)
+    np.testing.assert_allclose(exact.edt_squared(mask, spacing), ref, rtol=1e-12, atol=1e-9)
+
+
+def test_the_1d_pass_takes_the_longest_axis_of_a_small_volume():
+    from core.distance.exact import _CHUNK_VOXELS, _pass_axes
+    assert _pass_axes((93, 64, 64)) == (1, 2, 0)
+    assert _pass_axes((40, 90, 24)) == (0, 2, 1)
+    assert _pass_axes((40, 90, 90)) == (0, 1, 2)  # x ties with the longest: it stays
+    assert _pass_axes((99, 256, 256)) == (0, 1, 2)
+    assert _pass_axes((_CHUNK_VOXELS // 4096 + 1, 64, 64)) == (0, 1, 2)  # beyond one chunk: x
+
+
 def test_integer_weights_are_refused_where_float32_would_round():
     from core.distance.exact import integer_weights
     assert integer_weights((1.5, 3.2, 3.2), (4, 91, 8)) is None       # 2 k n**2 reaches 2**24
@@ -116,8 +151,10 @@ def test_exact_on_headsq_with_file_spacing():
 
 
 @pytest.mark.parametrize("band", [0.5, 1.0, 2.5, 6.0])
-@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 0.5)])
+@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 0.5), (1.0, 0.5, 1.0), (0.5, 2.0, 1.0)])
 def test_band_is_exact_inside_and_a_lower_bound_outside(rng, band, spacing):
+    """Spacings that give the widest window (in voxels) along x, y and z: the rows' pass
+    takes that axis."""
     mask = rng.random((24, 30, 36)) < 0.01
     mask[8:16, 10:20, 12:24] = True
     exact = distance_field(mask, spacing=spacing)

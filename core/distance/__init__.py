@@ -37,7 +37,7 @@ def unsigned_distance(surface, spacing=(1, 1, 1), method="exact", band=None):
             raise ValueError(f"band must be a positive finite distance in world units or None, got {band}")
     if method == "exact":
         if band is not None and surface.any():
-            return np.sqrt(edt_squared_band(surface, sp, band))
+            return edt_squared_band(surface, sp, band, root=True)
         d = edt(surface, sp)
     elif method == "brute":
         d = np.sqrt(brute_squared(surface, sp)).astype(np.float32)

@@ -165,33 +165,65 @@ def envelope_pass(f, axis, w, work=np.float64):
     map_chunks(chunk, range(0, a, rows), threads=_ENVELOPE_THREADS)
 
 
-def _row_squared(sites, wx2, dtype):
-    """Squared distance along x (weight ``wx2``, the squared spacing) to the nearest site of
-    the row, in ``dtype``.
+def _pass_axes(shape):
+    """The order (a, b, c) of the passes: the exact 1-D pass along axis c, then the
+    envelopes along b and then a.
 
-    float64 marks "no site" with ``_BIG``, float32 with inf. Chunked over z for cache.
+    The 1-D pass costs little; an envelope step is a dozen NumPy calls or more whatever the
+    number of lines, and while a volume fits one chunk those calls are most of its cost, so
+    there the 1-D pass takes the longest axis, which leaves the envelopes fewest steps (the
+    VTK head, 93 x 64 x 64: 0.75-0.8x the time along x). Larger volumes keep x: there an
+    envelope's cost follows its lines' memory traffic more than its steps, and the CThead
+    laid out as 256 x 256 x 99 measured 1.25x slower with the 1-D pass along z.
     """
-    f = np.empty(sites.shape, dtype=dtype)
-    step = max(1, (_CHUNK_VOXELS // 8) // max(1, sites[0].size))
+    if int(np.prod(shape)) > _CHUNK_VOXELS or shape[2] >= max(shape):
+        return (0, 1, 2)
+    c = int(np.argmax(shape))
+    return tuple(a for a in range(3) if a != c) + (c,)
+
+
+def _in_original_order(f, axes, fn=None):
+    """``fn(f)`` (default: f itself) laid out again in the sites' axis order, contiguous."""
+    if axes == (0, 1, 2):
+        return f if fn is None else fn(f, out=f)
+    view = f.transpose(np.argsort(axes))
+    return np.ascontiguousarray(view) if fn is None else fn(view, order="C")
+
+
+def _row_squared(sites, w2, dtype, axes=(0, 1, 2)):
+    """Squared distance along axis ``axes[2]`` (weight ``w2``, its squared spacing) to the
+    nearest site of the row, in ``dtype``, laid out as ``sites.transpose(axes)``.
+
+    float64 marks "no site" with ``_BIG``, float32 with inf. Along x, chunked over z for
+    cache; along another axis (small volumes only, see ``_pass_axes``) in one piece.
+    """
+    axis = axes[2]
+    f = np.empty(tuple(sites.shape[a] for a in axes), dtype=dtype)
     none = np.inf if dtype == np.float32 else _BIG
-    far = (1 << 13) if sites.shape[-1] < 8000 else (1 << 29)
+    far = (1 << 13) if sites.shape[axis] < 8000 else (1 << 29)
     table = None
     if far < (1 << 14):  # short rows: a table of the values, made by the same products
         table = np.arange(far + 1, dtype=dtype)
         table *= table
-        table *= dtype(wx2)
+        table *= dtype(w2)
         table[far] = none
 
-    def rows(z0):
-        blk = f[z0:z0 + step]
-        d = _row_index_distance(sites[z0:z0 + step], far)
+    def squares(d, out):
         if table is not None:
-            np.take(table, d, out=blk, mode="clip")  # d <= far: "clip" skips a checked copy
+            np.take(table, d, out=out, mode="clip")  # d <= far: "clip" skips a checked copy
             return
-        np.multiply(d, dtype(1), out=blk, casting="unsafe")
-        np.multiply(blk, blk, out=blk)
-        blk *= dtype(wx2)  # integer weights stay exact: the square first, then the weight
-        blk[d >= far] = none
+        np.multiply(d, dtype(1), out=out, casting="unsafe")
+        np.multiply(out, out, out=out)
+        out *= dtype(w2)  # integer weights stay exact: the square first, then the weight
+        out[d >= far] = none
+
+    if axis != 2:
+        squares(_row_index_distance(sites, far, axis).transpose(axes), f)
+        return f
+    step = max(1, (_CHUNK_VOXELS // 8) // max(1, sites[0].size))
+
+    def rows(z0):
+        squares(_row_index_distance(sites[z0:z0 + step], far), f[z0:z0 + step])
 
     map_chunks(rows, range(0, sites.shape[0], step))
     return f
@@ -202,12 +234,13 @@ def edt_squared(sites, spacing):
 
     ``spacing`` is (z, y, x). Voxels with no site anywhere get ``inf``. float64 throughout.
     """
-    wz, wy, wx = (float(s) for s in spacing)
-    f = _row_squared(sites, wx * wx, np.float64)
-    envelope_pass(f, 1, wy)
-    envelope_pass(f, 0, wz)
+    sp = [float(s) for s in spacing]
+    a, b, c = axes = _pass_axes(sites.shape)
+    f = _row_squared(sites, sp[c] ** 2, np.float64, axes)
+    envelope_pass(f, 1, sp[b])
+    envelope_pass(f, 0, sp[a])
     f[f >= _BIG * 0.5] = np.inf
-    return f
+    return _in_original_order(f, axes)
 
 
 def integer_weights(spacing, shape, max_denominator=1024):
@@ -264,27 +297,28 @@ def edt(sites, spacing):
     bit for bit on squared distances).
     """
     sp = [float(s) for s in spacing]
+    a, b, c = axes = _pass_axes(sites.shape)
     ints = integer_weights(sp, sites.shape)
     if ints is not None:
-        (kz, ky, kx), unit = ints
-        f = _row_squared(sites, kx, np.float32)
-        envelope_pass(f, 1, np.sqrt(ky), np.float32)
-        envelope_pass(f, 0, np.sqrt(kz), np.float32)
-        np.sqrt(f, out=f)
+        k, unit = ints
+        f = _row_squared(sites, k[c], np.float32, axes)
+        envelope_pass(f, 1, np.sqrt(k[b]), np.float32)
+        envelope_pass(f, 0, np.sqrt(k[a]), np.float32)
+        f = _in_original_order(f, axes, np.sqrt)
         if unit != 1.0:
             f *= np.float32(unit)
         return f
-    wz, wy, wx = sp
-    f = _row_squared(sites, wx * wx, np.float32)
-    envelope_pass(f, 1, wy)
-    envelope_pass(f, 0, wz)
-    return np.sqrt(f, out=f)
+    f = _row_squared(sites, sp[c] ** 2, np.float32, axes)
+    envelope_pass(f, 1, sp[b])
+    envelope_pass(f, 0, sp[a])
+    return _in_original_order(f, axes, np.sqrt)
 
 
 def _window_lines(g, weight, radius, cap):
     """In place on a (n, ...) block: g <- min(cap, min_{|t|<=radius} g[p+t] + weight(t))."""
-    src = g.copy()
-    tmp = np.empty_like(src)
+    src = np.empty_like(g)  # g's own memory order, so every operation below runs along it
+    np.copyto(src, g)
+    tmp = np.empty_like(g)
     n = g.shape[0]
     for t in range(1, min(radius, n - 1) + 1):
         c = weight(t)
@@ -295,8 +329,9 @@ def _window_lines(g, weight, radius, cap):
     np.minimum(g, cap, out=g)
 
 
-def edt_squared_band(sites, spacing, band):
-    """Squared distances, exact where the true distance is <= ``band``, else exactly band**2.
+def edt_squared_band(sites, spacing, band, root=False):
+    """Squared distances, exact where the true distance is <= ``band``, else exactly band**2
+    (with ``root``: their square roots, float32 both).
 
     Every partial result is capped at ``band**2``. The nearest site of a voxel within the
     band lies within ``band`` along each axis, so a min over a +-band window per axis is
@@ -305,29 +340,30 @@ def edt_squared_band(sites, spacing, band):
     of how far the far voxels are, on the sites' box widened by the band (``_band_box``).
     When the squared spacings are whole multiples k of one unit u**2 (``_band_units``), the
     passes run on those whole numbers, capped just past the band, in uint8 or uint16 (a
-    quarter or half of float32's memory traffic, and exact); else in float32, which is exact
-    enough: values never exceed band**2.
+    quarter or half of float32's memory traffic, and exact), and a table of the few values
+    they can take turns them into float32 (roots included) in one lookup; else in float32,
+    which is exact enough: values never exceed band**2.
     """
     sp = np.asarray(spacing, dtype=np.float64)
     cap = np.float32(float(band) ** 2)
     box = _band_box(sites, sp, band)
     if box is not None:  # only voxels this near the sites along every axis can be within the band
-        f = np.full(sites.shape, cap, dtype=np.float32)
-        f[box] = edt_squared_band(np.ascontiguousarray(sites[box]), sp, band)
+        f = np.full(sites.shape, np.sqrt(cap) if root else cap, dtype=np.float32)
+        f[box] = edt_squared_band(np.ascontiguousarray(sites[box]), sp, band, root)
         return f
     units = _band_units(sp, band)
     if units is None:
-        return _band_passes(sites, sp, band, np.float32, cap,
-                            lambda d: np.square(d * np.float32(sp[2])),
-                            lambda axis, t: np.float32((sp[axis] * t) ** 2))
+        f = _band_passes(sites, sp, band, np.float32, cap, lambda axis, t: np.float32((sp[axis] * t) ** 2))
+        return np.sqrt(f, out=f) if root else f
     k, u2, beyond, dtype = units
-    v = _band_passes(sites, sp, band, dtype, beyond, lambda d: k[2] * np.square(d.astype(np.int32)),
-                     lambda axis, t: dtype(k[axis] * t * t))
-    f = v.astype(np.float32)
+    v = _band_passes(sites, sp, band, dtype, beyond, lambda axis, t: dtype(k[axis] * t * t))
+    table = np.arange(beyond + 1, dtype=np.float32)  # every value the passes leave: 0 .. beyond
     if u2 != 1.0:
-        f *= np.float32(u2)
-    f[v >= beyond] = cap
-    return f
+        table *= np.float32(u2)
+    table[beyond] = cap
+    if root:
+        np.sqrt(table, out=table)
+    return np.take(table, v)
 
 
 def _band_units(spacing, band, max_denominator=1024):
@@ -348,35 +384,45 @@ def _band_units(spacing, band, max_denominator=1024):
     return None
 
 
-def _band_passes(sites, sp, band, dtype, cap, row_value, weight):
-    """The band transform's passes in ``dtype``: the rows' squared distances
-    (``row_value(voxels to the nearest site)``, clipped), then along y and z a min over
-    +-radius of value + ``weight(axis, t)``; everything capped at ``cap``."""
+def _band_passes(sites, sp, band, dtype, cap, weight):
+    """The band transform's passes in ``dtype``: along the axis of the widest window (in
+    voxels; x among equals) each row's squared distance ``weight(axis, t)`` for the t voxels
+    to the nearest site (by a table, t clipped just past the band), then along the other two
+    a min over +-radius of value + ``weight(axis, t)``; everything capped at ``cap``.
+
+    The rows' pass costs the same for any window, a window pass one step per voxel of
+    radius, so the widest window is the one the rows' pass takes (the VTK head's band of 8
+    voxels along z, 3 along y and x: 6 window steps instead of 11).
+    """
+    radii = [int(np.floor(band / s)) for s in sp]
+    c = 2 if radii[2] >= max(radii) else int(np.argmax(radii))
     f = np.empty(sites.shape, dtype=dtype)
-    nz = sites.shape[0]
-    step = max(1, _CHUNK_VOXELS // max(1, sites[0].size))
-    rx = int(np.floor(band / sp[2])) + 1
+    across = 0 if c != 0 else 1  # the rows' pass is chunked along another axis
+    m = sites.shape[across]
+    step = max(1, _CHUNK_VOXELS // max(1, sites.size // max(1, m)))
 
-    def rows(z0):
-        d = _row_index_distance(sites[z0:z0 + step], rx)
-        np.minimum(row_value(d), cap, out=f[z0:z0 + step], casting="unsafe")
+    table = np.array([min(weight(c, t), cap) for t in range(radii[c] + 2)], dtype=dtype)
 
-    map_chunks(rows, range(0, nz, step))
-    for axis in (1, 0):
-        radius = int(np.floor(band / sp[axis]))
+    def rows(i0):
+        sl = (slice(None),) * across + (slice(i0, i0 + step),)
+        np.take(table, _row_index_distance(sites[sl], radii[c] + 1, axis=c), out=f[sl], mode="clip")
+
+    map_chunks(rows, range(0, m, step))
+    for axis in [a for a in (1, 0, 2) if a != c]:
+        radius = radii[axis]
         if radius <= 0:
             continue
         g = np.moveaxis(f, axis, 0)
         other = 1  # chunk along one of the axes not being windowed
-        m = g.shape[other]
-        cstep = max(1, _CHUNK_VOXELS // max(1, g.size // max(1, m)))
+        n_other = g.shape[other]
+        cstep = max(1, _CHUNK_VOXELS // max(1, g.size // max(1, n_other)))
 
         def work(c0, g=g, other=other, axis=axis, radius=radius, cstep=cstep):
             sl = [slice(None)] * 3
             sl[other] = slice(c0, c0 + cstep)
             _window_lines(g[tuple(sl)], lambda t: weight(axis, t), radius, dtype(cap))
 
-        map_chunks(work, range(0, m, cstep))
+        map_chunks(work, range(0, n_other, cstep))
     return f
 
 
@@ -395,17 +441,29 @@ def _band_box(sites, spacing, band):
     return tuple(box) if kept < 0.9 else None
 
 
-def _row_index_distance(sites, limit):
-    """Distance in voxels along the last axis to the nearest site, clipped at ``limit``."""
-    n = sites.shape[-1]
+def _row_index_distance(sites, limit, axis=-1):
+    """Distance in voxels along ``axis`` to the nearest site, clipped at ``limit``.
+
+    Along the last axis by accumulation; along another one plane by plane, which NumPy
+    runs faster there than an accumulation (whose inner loop would be the strided axis).
+    """
+    axis = axis % sites.ndim
+    n = sites.shape[axis]
     small = n < 8000 and limit < (1 << 14)  # int16 halves the memory traffic
     big = np.int16(1 << 14) if small else np.int32(1 << 30)
-    i = np.arange(n, dtype=np.int16 if small else np.int32)
+    i = np.arange(n, dtype=np.int16 if small else np.int32).reshape((-1,) + (1,) * (sites.ndim - 1 - axis))
     left = np.where(sites, i, -big)
-    np.maximum.accumulate(left, axis=-1, out=left)
     right = np.where(sites, i, big)
-    back = right[..., ::-1]  # the nearest site at or after each voxel, in place
-    np.minimum.accumulate(back, axis=-1, out=back)
+    if axis == sites.ndim - 1:
+        np.maximum.accumulate(left, axis=-1, out=left)
+        back = right[..., ::-1]  # the nearest site at or after each voxel, in place
+        np.minimum.accumulate(back, axis=-1, out=back)
+    else:
+        lo, hi = np.moveaxis(left, axis, 0), np.moveaxis(right, axis, 0)
+        for p in range(1, n):
+            np.maximum(lo[p], lo[p - 1], out=lo[p])
+        for p in range(n - 2, -1, -1):
+            np.minimum(hi[p], hi[p + 1], out=hi[p])
     np.subtract(i, left, out=left)
     np.subtract(right, i, out=right)
     np.minimum(left, right, out=left)
