@@ -321,10 +321,8 @@ def _window_lines(g, weight, radius, cap):
     tmp = np.empty_like(g)
     n = g.shape[0]
     for t in range(1, min(radius, n - 1) + 1):
-        c = weight(t)
-        np.add(src[:-t], c, out=tmp[:-t])
+        np.add(src, weight(t), out=tmp)  # both directions take the same weight
         np.minimum(g[t:], tmp[:-t], out=g[t:])
-        np.add(src[t:], c, out=tmp[t:])
         np.minimum(g[:-t], tmp[t:], out=g[:-t])
     np.minimum(g, cap, out=g)
 
@@ -347,10 +345,16 @@ def edt_squared_band(sites, spacing, band, root=False):
     sp = np.asarray(spacing, dtype=np.float64)
     cap = np.float32(float(band) ** 2)
     box = _band_box(sites, sp, band)
-    if box is not None:  # only voxels this near the sites along every axis can be within the band
-        f = np.full(sites.shape, np.sqrt(cap) if root else cap, dtype=np.float32)
-        f[box] = edt_squared_band(np.ascontiguousarray(sites[box]), sp, band, root)
-        return f
+    if box is None:
+        return _band_squared(sites, sp, band, cap, root)
+    # only voxels this near the sites along every axis can be within the band
+    f = np.full(sites.shape, np.sqrt(cap) if root else cap, dtype=np.float32)
+    f[box] = _band_squared(np.ascontiguousarray(sites[box]), sp, band, cap, root)
+    return f
+
+
+def _band_squared(sites, sp, band, cap, root):
+    """``edt_squared_band`` on the whole of ``sites``."""
     units = _band_units(sp, band)
     if units is None:
         f = _band_passes(sites, sp, band, np.float32, cap, lambda axis, t: np.float32((sp[axis] * t) ** 2))
