@@ -150,7 +150,9 @@ def run(name, mask, spacing, paper, quick, bands):
 
 def pipelines(mask, spacing, rep):
     """The whole signed call against SciPy doing the same work in one run: surface voxels
-    (SciPy: a 3x3x3 binary erosion), the transform, the sign."""
+    (SciPy: a 3x3x3 binary erosion), the transform, the sign. The three calls take turns,
+    ``rep`` rounds or more (small volumes: rounds for about 3 s), and each keeps its best,
+    so a slow spell on this shared machine falls on all three alike."""
     import scipy.ndimage as ndi
 
     def scipy_pipe():
@@ -158,11 +160,18 @@ def pipelines(mask, spacing, rep):
         d = ndi.distance_transform_edt(~s, sampling=spacing).astype(np.float32)
         d[mask & ~s] *= -1
         return d
-    t_s = timed(scipy_pipe, rep)[0]
-    t_o = timed(lambda: distance_field(mask, spacing=spacing), rep)[0]
-    t_b = timed(lambda: distance_field(mask, spacing=spacing, band=8 * min(spacing)), rep)[0]
-    print(f"\nwhole signed call from the mask (surface voxels, transform, sign; best of {rep}): SciPy's pipeline {t_s:.3f} s, "
-          f"ours {t_o:.3f} s ({t_o / t_s:.2f}x), ours with a band of 8 voxels {t_b:.3f} s ({t_b / t_s:.2f}x)")
+    calls = (scipy_pipe, lambda: distance_field(mask, spacing=spacing),
+             lambda: distance_field(mask, spacing=spacing, band=8 * min(spacing)))
+    best = [np.inf] * 3
+    t_start, rounds = time.perf_counter(), 0
+    while rounds < rep or (rounds < 100 and time.perf_counter() - t_start < 3.0):
+        for i, fn in enumerate(calls):
+            best[i] = min(best[i], timed(fn, 1)[0])
+        rounds += 1
+    t_s, t_o, t_b = best
+    print(f"\nwhole signed call from the mask (surface voxels, transform, sign; best of {rounds} taking turns): "
+          f"SciPy's pipeline {t_s:.3f} s, ours {t_o:.3f} s ({t_o / t_s:.2f}x), "
+          f"ours with a band of 8 voxels {t_b:.3f} s ({t_b / t_s:.2f}x)")
 
 
 def main():
