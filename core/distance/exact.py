@@ -174,7 +174,7 @@ def _pass_axes(shape):
     there the 1-D pass takes the longest axis, which leaves the envelopes fewest steps (the
     VTK head, 93 x 64 x 64: 0.75-0.8x the time along x). Larger volumes keep x: there an
     envelope's cost follows its lines' memory traffic more than its steps, and the CThead
-    laid out as 256 x 256 x 99 measured 1.25x slower with the 1-D pass along z.
+    laid out as 256 x 256 x 99 measured 1.3x slower with the 1-D pass along z.
     """
     if int(np.prod(shape)) > _CHUNK_VOXELS or shape[2] >= max(shape):
         return (0, 1, 2)
@@ -396,7 +396,7 @@ def _band_passes(sites, sp, band, dtype, cap, weight):
 
     The rows' pass costs the same for any window, a window pass one step per voxel of
     radius, so the widest window is the one the rows' pass takes (the VTK head's band of 8
-    voxels along z, 3 along y and x: 6 window steps instead of 11).
+    voxels: 8 along z, 3 along y and x, so 6 window steps instead of 11).
     """
     radii = [int(np.floor(band / s)) for s in sp]
     c = 2 if radii[2] >= max(radii) else int(np.argmax(radii))
