@@ -235,12 +235,20 @@ def edt_squared(sites, spacing):
     ``spacing`` is (z, y, x). Voxels with no site anywhere get ``inf``. float64 throughout.
     """
     sp = [float(s) for s in spacing]
-    a, b, c = axes = _pass_axes(sites.shape)
-    f = _row_squared(sites, sp[c] ** 2, np.float64, axes)
-    envelope_pass(f, 1, sp[b])
-    envelope_pass(f, 0, sp[a])
+    f, axes = _passes(sites, sp, [s * s for s in sp], np.float64, np.float64)
     f[f >= _BIG * 0.5] = np.inf
     return _in_original_order(f, axes)
+
+
+def _passes(sites, w, w2, dtype, work):
+    """The separable passes with weights ``w`` and squared weights ``w2`` (z, y, x): squared
+    distances in ``dtype`` (envelopes computed in ``work``), laid out as
+    ``sites.transpose(axes)``; returns (f, axes), the axes from ``_pass_axes``."""
+    a, b, c = axes = _pass_axes(sites.shape)
+    f = _row_squared(sites, w2[c], dtype, axes)
+    envelope_pass(f, 1, w[b], work)
+    envelope_pass(f, 0, w[a], work)
+    return f, axes
 
 
 def integer_weights(spacing, shape, max_denominator=1024):
@@ -297,21 +305,16 @@ def edt(sites, spacing):
     bit for bit on squared distances).
     """
     sp = [float(s) for s in spacing]
-    a, b, c = axes = _pass_axes(sites.shape)
     ints = integer_weights(sp, sites.shape)
-    if ints is not None:
-        k, unit = ints
-        f = _row_squared(sites, k[c], np.float32, axes)
-        envelope_pass(f, 1, np.sqrt(k[b]), np.float32)
-        envelope_pass(f, 0, np.sqrt(k[a]), np.float32)
-        f = _in_original_order(f, axes, np.sqrt)
-        if unit != 1.0:
-            f *= np.float32(unit)
-        return f
-    f = _row_squared(sites, sp[c] ** 2, np.float32, axes)
-    envelope_pass(f, 1, sp[b])
-    envelope_pass(f, 0, sp[a])
-    return _in_original_order(f, axes, np.sqrt)
+    if ints is None:
+        f, axes = _passes(sites, sp, [s * s for s in sp], np.float32, np.float64)
+        return _in_original_order(f, axes, np.sqrt)
+    k, unit = ints
+    f, axes = _passes(sites, np.sqrt(k), k, np.float32, np.float32)
+    f = _in_original_order(f, axes, np.sqrt)
+    if unit != 1.0:
+        f *= np.float32(unit)
+    return f
 
 
 def _window_lines(g, weight, radius, cap):
