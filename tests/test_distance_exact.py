@@ -10,13 +10,22 @@ from core.distance.surface import classify
 from core.io import read_nrrd
 
 
+@pytest.fixture(params=["envelope", "window"])
+def way(request, monkeypatch):
+    """Both ways of taking the passes after the rows', forced: the lower envelopes and the
+    window (which the cost model picks on small volumes only)."""
+    from core.distance import exact
+    monkeypatch.setattr(exact, "_PASS", request.param)
+    return request.param
+
+
 def scipy_signed(mask, spacing):
     s0 = surface_voxels(mask)
     return ndi.distance_transform_edt(~s0, sampling=spacing) * classify(mask, s0)
 
 
 @pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1, 1, 10), (10, 1, 1)])
-def test_exact_matches_scipy_on_random_volumes(rng, spacing):
+def test_exact_matches_scipy_on_random_volumes(way, rng, spacing):
     for _ in range(4):
         shape = tuple(rng.integers(5, 40, 3))
         mask = rng.random(shape) < rng.uniform(0.01, 0.4)
@@ -43,7 +52,7 @@ def test_exact_squared_is_bitwise_scipy_for_integer_geometry(rng):
 
 
 @pytest.mark.parametrize("h", [1.0, 0.5])
-def test_float32_isotropic_path_is_bitwise_exact(rng, h):
+def test_float32_isotropic_path_is_bitwise_exact(way, rng, h):
     from core.distance.exact import edt
     mask = rng.random((40, 50, 60)) < 0.01
     ours = edt(mask, (h, h, h))
@@ -54,7 +63,7 @@ def test_float32_isotropic_path_is_bitwise_exact(rng, h):
 @pytest.mark.parametrize("spacing, shape", [((2.0, 1.0, 1.0), (30, 40, 50)), ((0.7, 1.3, 2.9), (30, 40, 50)),
                                             ((1.0, 3.0, 1.0), (30, 40, 50)), ((1.5, 3.2, 3.2), (30, 40, 50)),
                                             ((1.5, 3.2, 3.2), (6, 90, 24))])
-def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing, shape):
+def test_float32_integer_weight_path_is_bitwise_exact(way, rng, spacing, shape):
     """Squared spacings that are integer multiples of one unit (2:1:1, decimals, the VTK
     head's 225:1024:1024 in units of 0.1, the last case just inside the rounding bound
     along y): the float32 envelopes give the exact integer squared distances in that unit."""
@@ -68,7 +77,7 @@ def test_float32_integer_weight_path_is_bitwise_exact(rng, spacing, shape):
 
 
 @pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi)])
-def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
+def test_sparse_rows_and_small_chunks_stay_exact(way, rng, spacing, monkeypatch):
     """Sites in a few separated clusters leave whole rows, runs of rows and whole chunks
     without a site (each chunk's envelope then starts at its first row with a site, and
     empty rows inside a run are "no site"); small chunks make many such crops."""
@@ -93,7 +102,7 @@ def test_sparse_rows_and_small_chunks_stay_exact(rng, spacing, monkeypatch):
 @pytest.mark.parametrize("axes", [(0, 1, 2), (0, 2, 1), (1, 2, 0)])
 @pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi)])
 @pytest.mark.parametrize("chunk", [None, 3000])
-def test_every_pass_order_gives_the_same_distances(rng, axes, spacing, chunk, monkeypatch):
+def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chunk, monkeypatch):
     """The 1-D pass along each axis in turn (x, y, z), with the envelopes along the other
     two, in one chunk and in many: the same squared distances as SciPy's, bit for bit in
     whole units, and back in the sites' own axis order."""
@@ -125,6 +134,58 @@ def test_the_1d_pass_takes_the_longest_axis_of_a_small_volume():
     assert _pass_axes((_CHUNK_VOXELS // 4096 + 1, 64, 64)) == (0, 1, 2)  # beyond one chunk: x
 
 
+def _brute_line_pass(f, axis, w2):
+    """min over every q of the line of f[q] + w2 (p - q)**2, in float64 (the whole-number
+    inputs below keep every sum exact)."""
+    g = np.moveaxis(f.astype(np.float64), axis, 0)
+    n = g.shape[0]
+    d2 = w2 * (np.arange(n)[:, None] - np.arange(n)[None, :]) ** 2  # (p, q)
+    out = (g[None, :, ...] + d2.reshape(n, n, *([1] * (g.ndim - 1)))).min(axis=1)
+    return np.moveaxis(out, 0, axis).astype(np.float32)
+
+
+@pytest.mark.parametrize("sparse_below, check", [(0.1, 3), (1.0, 1), (1.0, 2), (0.0, 3), (0.5, 2)])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_window_pass_is_the_min_over_the_whole_line(rng, axis, sparse_below, check, monkeypatch):
+    """Whole numbers with inf for "no site": single sites at a line's ends (the longest
+    reach), lines without any site, whole planes without; switching to the open voxels
+    alone at the first check, half-way, or never."""
+    from core.distance import exact
+    monkeypatch.setattr(exact, "_SPARSE_BELOW", sparse_below)
+    monkeypatch.setattr(exact, "_CHECK", check)
+    for shape, w2 in [((17, 9, 11), 1.0), ((31, 6, 5), 4.0), ((2, 7, 3), 225.0), ((1, 4, 4), 1.0), ((40, 3, 2), 1024.0)]:
+        f = np.where(rng.random(shape) < 0.08, rng.integers(0, 3000, shape), np.inf).astype(np.float32)
+        g = np.moveaxis(f, axis, 0)
+        g[..., 0, 0] = np.inf
+        g[0, 0, 0] = 7.0  # a lone site at one end
+        g[:, 1 % g.shape[1], :] = np.inf  # lines without a site
+        if g.shape[2] > 1:
+            g[:, :, 1] = np.inf
+            g[-1, 0, 1] = 0.0  # ... but one at the other end
+        want = _brute_line_pass(f, axis, w2)
+        got = f.copy()
+        exact.window_pass(got, axis, w2)
+        assert np.array_equal(got, want), (shape, w2)
+        before = f.copy()
+        assert exact.window_cost(f, axis, w2) >= 0
+        assert np.array_equal(f, before)  # the pilot works on its own copy
+
+
+def test_window_cost_picks_the_window_where_distances_are_short(rng):
+    """The model's choice: a dense surface (random sites, the VTK head's noisy
+    segmentation) leaves short distances and takes the window; one ball in a wide box
+    leaves long ones and keeps the envelopes. The pilot writes nothing into the pass."""
+    from core.distance import exact
+    from core.shapes import ball
+    dense = exact._row_squared(rng.random((64, 64, 64)) < 0.05, 1.0, np.float32)
+    far = exact._row_squared(surface_voxels(ball(96, 30)), 1.0, np.float32)
+    for f, want in ((dense, True), (far, False)):
+        before = f.copy()
+        for axis in (0, 1):
+            assert (exact.window_cost(f, axis, 1.0) < exact._WINDOW_BELOW) == want
+        assert np.array_equal(f, before)
+
+
 def test_integer_weights_are_refused_where_float32_would_round():
     from core.distance.exact import integer_weights
     assert integer_weights((1.5, 3.2, 3.2), (4, 91, 8)) is None       # 2 k n**2 reaches 2**24
@@ -143,11 +204,17 @@ def test_exact_on_the_cthead_matches_scipy():
         np.testing.assert_allclose(d, scipy_signed(mask, spacing), rtol=1e-5, atol=1e-4)
 
 
-def test_exact_on_headsq_with_file_spacing():
+def test_exact_on_headsq_with_file_spacing(way):
+    """The volume the window was made for, both ways: SciPy's squared distances bit for bit
+    in whole units of 0.1 mm."""
+    from core.distance.exact import integer_weights
     g = read_nrrd(dataset("volumes", "vtk_headsq.nhdr"))
     out = distance_field(g, 1000)
     assert tuple(out.spacing) == (1.5, 3.2, 3.2)
-    np.testing.assert_allclose(out.values, scipy_signed(g.values >= 1000, g.spacing), rtol=1e-5, atol=1e-4)
+    ref = scipy_signed(g.values >= 1000, g.spacing)
+    np.testing.assert_allclose(out.values, ref, rtol=1e-5, atol=1e-4)
+    unit = integer_weights(g.spacing, g.shape)[1]
+    assert np.array_equal(np.round(out.values.astype(np.float64) ** 2 / unit ** 2), np.round(ref ** 2 / unit ** 2))
 
 
 @pytest.mark.parametrize("band", [0.5, 1.0, 2.5, 6.0])
