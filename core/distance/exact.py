@@ -623,7 +623,9 @@ def _band_box(sites, spacing, band):
 
 
 def _row_index_distance(sites, limit, axis=-1):
-    """Distance in voxels along ``axis`` to the nearest site, clipped at ``limit``.
+    """Distance in voxels along ``axis`` to the nearest site where it is below ``limit``;
+    elsewhere (farther, or no site on the row) some value of at least ``limit``, which the
+    callers map to "far" (a table lookup with mode "clip", or a comparison).
 
     Along the last axis by accumulation; along another one plane by plane, which NumPy
     runs faster there than an accumulation (whose inner loop would be the strided axis).
@@ -631,10 +633,17 @@ def _row_index_distance(sites, limit, axis=-1):
     axis = axis % sites.ndim
     n = sites.shape[axis]
     small = n < 8000 and limit < (1 << 14)  # int16 halves the memory traffic
-    big = np.int16(1 << 14) if small else np.int32(1 << 30)
-    i = np.arange(n, dtype=np.int16 if small else np.int32).reshape((-1,) + (1,) * (sites.ndim - 1 - axis))
-    left = np.where(sites, i, -big)
-    right = np.where(sites, i, big)
+    itype = np.int16 if small else np.int32
+    big = itype(1 << 14) if small else itype(1 << 30)
+    i = np.arange(n, dtype=itype).reshape((-1,) + (1,) * (sites.ndim - 1 - axis))
+    # where(sites, i, -big) and where(sites, i, big) by products: NumPy's where broadcasts i
+    # slowly (0.9 ms against 0.2 ms on 96**3).
+    left = sites.view(np.int8).astype(itype)
+    right = left.copy()
+    left *= i + big
+    left -= big
+    right *= i - big
+    right += big
     if axis == sites.ndim - 1:
         np.maximum.accumulate(left, axis=-1, out=left)
         back = right[..., ::-1]  # the nearest site at or after each voxel, in place
@@ -648,7 +657,6 @@ def _row_index_distance(sites, limit, axis=-1):
     np.subtract(i, left, out=left)
     np.subtract(right, i, out=right)
     np.minimum(left, right, out=left)
-    np.minimum(left, limit, out=left)
     return left
 
 
