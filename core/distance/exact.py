@@ -476,7 +476,7 @@ def edt(sites, spacing):
     assigned a different parabola than in exact arithmetic (the tests compare with SciPy
     bit for bit on squared distances). In that unit a volume that fits one chunk may take a
     pass by a window instead (``line_pass``), whose every candidate is one exact sum; it
-    holds two more float32 copies of the volume while it runs.
+    holds up to three more float32 copies of the volume (12 bytes per voxel) while it runs.
     """
     sp = [float(s) for s in spacing]
     ints = integer_weights(sp, sites.shape)
@@ -638,7 +638,7 @@ def _row_index_distance(sites, limit, axis=-1):
     i = np.arange(n, dtype=itype).reshape((-1,) + (1,) * (sites.ndim - 1 - axis))
     # where(sites, i, -big) and where(sites, i, big) by products: NumPy's where broadcasts i
     # slowly (0.9 ms against 0.2 ms on 96**3).
-    left = sites.view(np.int8).astype(itype)
+    left = sites.astype(bool, copy=False).astype(itype)
     right = left.copy()
     left *= i + big
     left -= big
