@@ -203,11 +203,16 @@ def _window_steps(g, src, tmp, w2, dead):
     which stay inf)."""
     n, dt = g.shape[0], g.dtype.type
     for t in range(1, n):
-        np.add(src, dt(w2 * t * t), out=tmp)  # both directions take the same weight
-        np.minimum(g[t:], tmp[:-t], out=g[t:])
-        np.minimum(g[:-t], tmp[t:], out=g[:-t])
+        _window_step(g, src, tmp, t, dt(w2 * t * t))
         if t % _CHECK == 0 or t == n - 1:
             yield t, np.count_nonzero(g > dt(w2 * (t + 1) ** 2)) - dead
+
+
+def _window_step(g, src, tmp, t, weight):
+    """One window step along axis 0, in place: g <- min(g, src[p -+ t] + weight)."""
+    np.add(src, weight, out=tmp)  # both directions take the same weight
+    np.minimum(g[t:], tmp[:-t], out=g[t:])
+    np.minimum(g[:-t], tmp[t:], out=g[:-t])
 
 
 def window_pass(f, axis, w2):
@@ -382,7 +387,7 @@ def _row_squared(sites, w2, dtype, axes=(0, 1, 2)):
 
     def squares(d, out):
         if table is not None:
-            np.take(table, d, out=out, mode="clip")  # d <= far: "clip" skips a checked copy
+            np.take(table, d, out=out, mode="clip")  # d past far reads table[far] ("none")
             return
         np.multiply(d, dtype(1), out=out, casting="unsafe")
         np.multiply(out, out, out=out)
@@ -496,11 +501,8 @@ def _window_lines(g, weight, radius, cap):
     src = np.empty_like(g)  # g's own memory order, so every operation below runs along it
     np.copyto(src, g)
     tmp = np.empty_like(g)
-    n = g.shape[0]
-    for t in range(1, min(radius, n - 1) + 1):
-        np.add(src, weight(t), out=tmp)  # both directions take the same weight
-        np.minimum(g[t:], tmp[:-t], out=g[t:])
-        np.minimum(g[:-t], tmp[t:], out=g[:-t])
+    for t in range(1, min(radius, g.shape[0] - 1) + 1):
+        _window_step(g, src, tmp, t, weight(t))
     np.minimum(g, cap, out=g)
 
 
