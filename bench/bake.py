@@ -22,10 +22,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.bake import LEAF, live_leaves, prepare, slabs  # noqa: E402
-from core.cache import FieldCache  # noqa: E402
-from core.presets import names  # noqa: E402
-from core.vdb import write as vdb_write  # noqa: E402
+from core.output.bake import LEAF, live_leaves, prepare, slabs  # noqa: E402
+from core.field.cache import FieldCache  # noqa: E402
+from core.texture.presets import names  # noqa: E402
+from core.output.vdb import write as vdb_write  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "datasets"
 OBJECTS = {

@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.image import write_png  # noqa: E402
+from core.output.png import write_png  # noqa: E402
 from core.scene import FieldCache, render, render_frames  # noqa: E402
 
 TEAPOT = ROOT.parent / "shared" / "datasets" / "meshes" / "utah_teapot.obj"

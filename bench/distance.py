@@ -21,9 +21,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.distance import classify, distance_field, segment, surface_voxels, unsigned_distance  # noqa: E402
-from core.io import read_nrrd  # noqa: E402
-from core.shapes import ball  # noqa: E402
+from core.field.distance import classify, distance_field, segment, surface_voxels, unsigned_distance  # noqa: E402
+from core.field.io import read_nrrd  # noqa: E402
+from core.field.shapes import ball  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "datasets" / "volumes"
 

@@ -25,10 +25,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.fields import load_source  # noqa: E402
-from core.image import write_png  # noqa: E402
-from core.look import GOALS, measure, object_camera  # noqa: E402
-from core.presets import names  # noqa: E402
+from core.field.build import load_source  # noqa: E402
+from core.output.png import write_png  # noqa: E402
+from bench.look_measures import GOALS, measure, object_camera  # noqa: E402
+from core.texture.presets import names  # noqa: E402
 from core.scene import FieldCache, render  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "datasets"

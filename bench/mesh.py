@@ -25,12 +25,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.distance import distance_field  # noqa: E402
-from core.io import read_mesh  # noqa: E402
-from core.mesh import mesh_distance_field, voxelize  # noqa: E402
-from core.triangles import Triangles, _closest  # noqa: E402
-from core.winding import winding_number  # noqa: E402
-from core.shapes import icosphere  # noqa: E402
+from core.field.distance import distance_field  # noqa: E402
+from core.field.io import read_mesh  # noqa: E402
+from core.field.mesh.distance import mesh_distance_field, voxelize  # noqa: E402
+from core.field.mesh.triangles import Triangles, _closest  # noqa: E402
+from core.field.mesh.winding import winding_number  # noqa: E402
+from core.field.shapes import icosphere  # noqa: E402
 
 MESHES = ROOT.parent / "shared" / "datasets" / "meshes"
 
@@ -91,7 +91,7 @@ def run_case(name, v, f, n, band_vox, analytic, igl, rng):
 def soup(seed=3):
     """A game-asset-like soup of 274 triangles: 20 overlapping boxes of many sizes, every
     triangle with its own vertices, and 34 large stray triangles through them."""
-    from core.shapes import box_mesh
+    from core.field.shapes import box_mesh
     rng = np.random.default_rng(seed)
     parts = []
     for _ in range(20):

@@ -3,12 +3,12 @@ that picks between them.
 
     python bench/passes.py [--quick]
 
-On a volume that fits one chunk, each envelope pass of ``core.distance.exact`` is taken
+On a volume that fits one chunk, each envelope pass of ``core.field.distance`` is taken
 either by the lower envelopes (one step per voxel of line, a dozen NumPy calls or more a
 step) or by the window (steps until few voxels are open, then the open ones alone). For
 each pass of each volume below this times both ways (taking turns, medians), prints what
 the pilot predicts and what ``line_pass`` picks, and fits the cost model's constants by
-least squares (nanoseconds; the constants in exact.py come from such a run). Both ways
+least squares (nanoseconds; the constants in window.py come from such a run). Both ways
 give the same bits; the table checks that too.
 """
 from __future__ import annotations
@@ -23,9 +23,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.distance import exact, segment, surface_voxels  # noqa: E402
-from core.io import read_nrrd  # noqa: E402
-from core.shapes import ball  # noqa: E402
+from core.field.distance import envelope, exact, segment, surface_voxels, window  # noqa: E402
+from core.field.io import read_nrrd  # noqa: E402
+from core.field.shapes import ball  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "datasets" / "volumes"
 
@@ -81,7 +81,7 @@ def main():
     total = {"envelope": 0.0, "window": 0.0, "picked": 0.0}
     for name, sites, spacing in volumes():
         ints = exact.integer_weights(spacing, sites.shape)
-        if ints is None or sites.size > exact._CHUNK_VOXELS:
+        if ints is None or sites.size > envelope.CHUNK_VOXELS:
             print(f"| {name} | (not a small volume in whole units: envelopes only) |||||||")
             continue
         k, _ = ints
@@ -93,12 +93,12 @@ def main():
 
             def env(f=f, axis=axis, w2=w2):
                 x = f.copy()
-                exact.envelope_pass(x, axis, np.sqrt(w2), np.float32)
+                envelope.envelope_pass(x, axis, np.sqrt(w2), np.float32)
                 return x
 
             def win(f=f, axis=axis, w2=w2):
                 x = f.copy()
-                exact.window_pass(x, axis, w2)
+                window.window_pass(x, axis, w2)
                 return x
 
             def copy(f=f):
@@ -107,9 +107,9 @@ def main():
             e_out, w_out = env(), win()
             te, tw, tc = median_times((env, win, copy), rounds)
             te, tw = te - tc, tw - tc
-            work = exact.window_work(f, axis, w2)
-            ratio = exact.window_cost(f, axis, w2)
-            picked = "window" if ratio < exact._WINDOW_BELOW else "envelope"
+            work = window.window_work(f, axis, w2)
+            ratio = window.window_cost(f, axis, w2)
+            picked = "window" if ratio < window._WINDOW_BELOW else "envelope"
             total["envelope"] += te
             total["window"] += tw
             total["picked"] += tw if picked == "window" else te
@@ -129,8 +129,8 @@ def main():
     ce = np.linalg.lstsq(B / z[:, None], np.ones_like(z), rcond=None)[0]
     print(f"fitted (ns): dense {cw[0]:.2f} per voxel step, sparse {cw[1]:.2f} per open voxel step, "
           f"{cw[2]:.0f} per window step; envelope {ce[0]:.0f} per step + {ce[1]:.1f} per voxel "
-          f"(in exact.py: {exact._DENSE_NS}, {exact._SPARSE_NS}, {exact._WINDOW_STEP_NS:.0f}; "
-          f"{exact._ENVELOPE_STEP_NS:.0f} + {exact._ENVELOPE_LINE_NS})")
+          f"(in window.py: {window._DENSE_NS}, {window._SPARSE_NS}, {window._WINDOW_STEP_NS:.0f}; "
+          f"{window._ENVELOPE_STEP_NS:.0f} + {window._ENVELOPE_LINE_NS})")
 
 
 if __name__ == "__main__":

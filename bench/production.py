@@ -26,10 +26,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.bake import prepare, slabs  # noqa: E402
-from core.cache import FieldCache  # noqa: E402
+from core.output.bake import prepare, slabs  # noqa: E402
+from core.field.cache import FieldCache  # noqa: E402
 from core.scene import render  # noqa: E402
-from core.vdb import write as vdb_write  # noqa: E402
+from core.output.vdb import write as vdb_write  # noqa: E402
 
 PAWN = ROOT.parent / "shared" / "datasets" / "meshes" / "chess_pawn.obj"
 

@@ -25,8 +25,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.image import write_png  # noqa: E402
-from core.noise import noise  # noqa: E402
+from core.output.png import write_png  # noqa: E402
+from core.texture.noise import noise  # noqa: E402
 from core.scene import FieldCache, build_field, render, validate  # noqa: E402
 
 CTHEAD = ROOT.parent / "shared" / "datasets" / "volumes" / "unc_cthead_8bit.nhdr"

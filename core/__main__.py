@@ -11,15 +11,15 @@ import time
 
 import numpy as np
 
-from . import io, shapes
-from .animation import frame_path, frames
-from .control import CLIP_SHAPES, parse_clip, two_sided
-from .distance import distance_field, segment, surface_voxels
-from .fields import VOLUME_UP
-from .grid import Grid
-from .image import write_png
-from .presets import names as _preset_names
-from .render import render, render_frames
+from .field import io, shapes
+from .description.animation import frame_path, frames
+from .description.control import CLIP_SHAPES, parse_clip, two_sided
+from .field.distance import distance_field, segment, surface_voxels
+from .field.build import VOLUME_UP
+from .field.grid import Grid
+from .output.png import write_png
+from .texture.presets import names as _preset_names
+from .render.frame import render, render_frames
 
 
 def _parser():

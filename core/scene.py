@@ -49,14 +49,14 @@ This module is the public face of the scene; the work lives by concept: ``core.s
 renderer), ``core.control`` (clips, blending),
 ``core.animation`` (tracks), ``core.texture`` and ``core.operations`` (textures).
 """
-from .animation import frame_path, frames, scene_at
-from .cache import FieldCache, fingerprint
-from .control import BARE, two_sided
-from .fields import Field, build_field
-from .bake import BakeGrid, bake, slabs
-from .render import Cancelled, Medium, medium, render, render_frames
-from .schema import DEFAULT, default_scene, resolve_texture, validate
-from .texture import is_emissive
+from .description.animation import frame_path, frames, scene_at
+from .field.cache import FieldCache, fingerprint
+from .description.control import BARE, two_sided
+from .field.build import Field, build_field
+from .output.bake import BakeGrid, bake, slabs
+from .render.frame import Cancelled, Medium, medium, render, render_frames
+from .description.schema import DEFAULT, default_scene, resolve_texture, validate
+from .texture.chain import is_emissive
 
 __all__ = ["BARE", "DEFAULT", "BakeGrid", "Cancelled", "Field", "FieldCache", "Medium", "bake", "build_field",
            "default_scene", "fingerprint", "frame_path", "frames", "is_emissive", "medium", "render",

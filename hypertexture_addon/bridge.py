@@ -9,11 +9,11 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
-from ..core import presets as _presets
-from ..core.mesh import combine
-from ..core.schema import BAKE_PARAMS
+from ..core.texture import presets as _presets
+from ..core.field.mesh.distance import combine
+from ..core.description.schema import BAKE_PARAMS
 from ..core.scene import DEFAULT, FieldCache, two_sided
-from ..core.soft import check_radii
+from ..core.texture.soft import check_radii
 
 # Fields are keyed by what they depend on (mesh data in world space, voxel size, band), so
 # texture edits and animation frames reuse them across operator calls.

@@ -13,8 +13,8 @@ import threading
 import bpy
 import numpy as np
 
-from ..core.bake import prepare, slabs
-from ..core.render import later
+from ..core.output.bake import prepare, slabs
+from ..core.render.frame import later
 from ..core.scene import Cancelled, frame_path, render
 from . import bridge, output
 

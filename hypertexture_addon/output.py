@@ -10,8 +10,8 @@ import tempfile
 import bpy
 import numpy as np
 
-from ..core.image import write_png
-from ..core.vdb import write as vdb_write
+from ..core.output.png import write_png
+from ..core.output.vdb import write as vdb_write
 
 
 def unsaved_folder():

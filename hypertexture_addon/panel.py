@@ -7,7 +7,7 @@ import bpy
 from bl_operators.presets import AddPresetBase
 from bpy.types import Menu, Operator, Panel
 
-from ..core import presets as _presets
+from ..core.texture import presets as _presets
 
 PRESET_DIR = "hypertexture"
 # Saved with a user preset, in this order (the preset first: choosing it resets the rest).

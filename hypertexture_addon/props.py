@@ -9,13 +9,13 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
                        IntVectorProperty, PointerProperty, StringProperty)
 
-from ..core import presets as _presets
-from ..core.operations import OPS
+from ..core.texture import presets as _presets
+from ..core.texture.operations import OPS
 from ..core.scene import DEFAULT
-from ..core.fields import FIELD_RESOLUTION
-from ..core.pixels import ADAPTIVE_PARAMS
-from ..core.schema import BAKE_PARAMS
-from ..core.texture import TEXTURE_PARAMS
+from ..core.field.build import FIELD_RESOLUTION
+from ..core.render.pixels import ADAPTIVE_PARAMS
+from ..core.description.schema import BAKE_PARAMS
+from ..core.texture.chain import TEXTURE_PARAMS
 
 PRESET_ITEMS = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
 OTHER_ITEMS = [("NONE", "Bare Soft Object", "No texture on the other side: the soft object itself")] + PRESET_ITEMS

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from conftest import raw_ball
 
-from core.bake import HIDDEN_DEPTH, bake, hidden_below, prepare, slabs
-from core.grid import Grid
-from core.march import camera_rays, march, ray_box
-from core.render import Cancelled, medium
+from core.output.bake import HIDDEN_DEPTH, bake, hidden_below, prepare, slabs
+from core.field.grid import Grid
+from core.render.march import camera_rays, march, ray_box
+from core.render.frame import Cancelled, medium
 from core.scene import render
 
 SMALL = {"field": {"resolution": 28}}
@@ -151,7 +151,7 @@ def test_slabs_are_the_same_on_one_thread_or_several_and_stop_on_cancel():
 
 
 def test_field_build_reports_progress_and_can_be_cancelled():
-    from core.cache import FieldCache
+    from core.field.cache import FieldCache
     scene = {"source": {"type": "shape", "name": "icosphere"}, "field": {"resolution": 48}, "texture": {"preset": "noise"},
              "image": {"width": 8, "height": 8}}
     calls = []

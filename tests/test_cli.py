@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.io import read_nrrd
+from core.field.io import read_nrrd
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,7 +33,7 @@ def test_errors_are_one_line_without_traceback(tmp_path):
 
 
 def test_default_render_writes_a_png(tmp_path):
-    from core.image import read_png
+    from core.output.png import read_png
     out = tmp_path / "r.png"
     r = run("render", "--size", "48", "40", "--out", str(out))
     assert r.returncode == 0, r.stderr

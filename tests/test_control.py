@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from conftest import raw_ball
 
-from core import animation, control
+from core.description import animation, control
 from core.__main__ import main
-from core.grid import Grid
-from core.io import write_nrrd
-from core.image import read_png, to_uint8
+from core.field.grid import Grid
+from core.field.io import write_nrrd
+from core.output.png import read_png, to_uint8
 from core.scene import FieldCache, render, render_frames, validate
-from core.shapes import box_mesh
+from core.field.shapes import box_mesh
 
 TINY = {"image": {"width": 40, "height": 40}, "field": {"resolution": 28}, "march": {"jitter": False}}
 PLANE = {"type": "plane", "normal": [0, 0, 2], "offset": 0.1}

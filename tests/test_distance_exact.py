@@ -4,18 +4,19 @@ import pytest
 import scipy.ndimage as ndi
 from conftest import dataset
 
-from core.distance import METHODS, distance_field, segment, surface_voxels, unsigned_distance
-from core.distance.exact import brute_squared, edt_squared
-from core.distance.surface import classify
-from core.io import read_nrrd
+from core.field.distance import METHODS, distance_field, segment, surface_voxels, unsigned_distance
+from core.field.distance.brute import brute_squared
+from core.field.distance.exact import edt_squared
+from core.field.distance.surface import classify
+from core.field.io import read_nrrd
 
 
 @pytest.fixture(params=["envelope", "window"])
 def way(request, monkeypatch):
     """Both ways of taking the passes after the rows', forced: the lower envelopes and the
     window (which the cost model picks on small volumes only)."""
-    from core.distance import exact
-    monkeypatch.setattr(exact, "_PASS", request.param)
+    from core.field.distance import window
+    monkeypatch.setattr(window, "_PASS", request.param)
     return request.param
 
 
@@ -53,7 +54,7 @@ def test_exact_squared_is_bitwise_scipy_for_integer_geometry(rng):
 
 @pytest.mark.parametrize("h", [1.0, 0.5])
 def test_float32_isotropic_path_is_bitwise_exact(way, rng, h):
-    from core.distance.exact import edt
+    from core.field.distance.exact import edt
     mask = rng.random((40, 50, 60)) < 0.01
     ours = edt(mask, (h, h, h))
     sq = np.round(ndi.distance_transform_edt(~mask) ** 2).astype(np.float32)  # exact integers
@@ -67,7 +68,7 @@ def test_float32_integer_weight_path_is_bitwise_exact(way, rng, spacing, shape):
     """Squared spacings that are integer multiples of one unit (2:1:1, decimals, the VTK
     head's 225:1024:1024 in units of 0.1, the last case just inside the rounding bound
     along y): the float32 envelopes give the exact integer squared distances in that unit."""
-    from core.distance.exact import edt, integer_weights
+    from core.field.distance.exact import edt, integer_weights
     mask = rng.random(shape) < 0.01
     k, unit = integer_weights(spacing, mask.shape)
     assert np.allclose(k * unit ** 2, np.square(spacing))
@@ -81,8 +82,8 @@ def test_sparse_rows_and_small_chunks_stay_exact(way, rng, spacing, monkeypatch)
     """Sites in a few separated clusters leave whole rows, runs of rows and whole chunks
     without a site (each chunk's envelope then starts at its first row with a site, and
     empty rows inside a run are "no site"); small chunks make many such crops."""
-    from core.distance import exact
-    monkeypatch.setattr(exact, "_CHUNK_VOXELS", 3000)
+    from core.field.distance import envelope, exact
+    monkeypatch.setattr(envelope, "CHUNK_VOXELS", 3000)
     mask = np.zeros((23, 41, 37), dtype=bool)
     mask[2:5, 3:6, 30:34] = rng.random((3, 3, 4)) < 0.5
     mask[15:21, 30:39, 2:9] = rng.random((6, 9, 7)) < 0.05
@@ -106,10 +107,10 @@ def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chun
     """The 1-D pass along each axis in turn (x, y, z), with the envelopes along the other
     two, in one chunk and in many: the same squared distances as SciPy's, bit for bit in
     whole units, and back in the sites' own axis order."""
-    from core.distance import exact
+    from core.field.distance import envelope, exact
     monkeypatch.setattr(exact, "_pass_axes", lambda shape: axes)
     if chunk:
-        monkeypatch.setattr(exact, "_CHUNK_VOXELS", chunk)
+        monkeypatch.setattr(envelope, "CHUNK_VOXELS", chunk)
     mask = np.zeros((29, 23, 17), dtype=bool)
     mask[3:9, 2:20, 4:8] = rng.random((6, 18, 4)) < 0.1
     mask[20:27, 15:22, 10:16] = rng.random((7, 7, 6)) < 0.05
@@ -126,12 +127,13 @@ def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chun
 
 
 def test_the_1d_pass_takes_the_longest_axis_of_a_small_volume():
-    from core.distance.exact import _CHUNK_VOXELS, _pass_axes
+    from core.field.distance.envelope import CHUNK_VOXELS
+    from core.field.distance.exact import _pass_axes
     assert _pass_axes((93, 64, 64)) == (1, 2, 0)
     assert _pass_axes((40, 90, 24)) == (0, 2, 1)
     assert _pass_axes((40, 90, 90)) == (0, 1, 2)  # x ties with the longest: it stays
     assert _pass_axes((99, 256, 256)) == (0, 1, 2)
-    assert _pass_axes((_CHUNK_VOXELS // 4096 + 1, 64, 64)) == (0, 1, 2)  # beyond one chunk: x
+    assert _pass_axes((CHUNK_VOXELS // 4096 + 1, 64, 64)) == (0, 1, 2)  # beyond one chunk: x
 
 
 def _brute_line_pass(f, axis, w2):
@@ -150,7 +152,7 @@ def test_window_pass_is_the_min_over_the_whole_line(rng, axis, sparse_below, che
     """Whole numbers with inf for "no site": single sites at a line's ends (the longest
     reach), lines without any site, whole planes without; switching to the open voxels
     alone at the first check, half-way, or never."""
-    from core.distance import exact
+    from core.field.distance import window as exact
     monkeypatch.setattr(exact, "_SPARSE_BELOW", sparse_below)
     monkeypatch.setattr(exact, "_CHECK", check)
     for shape, w2 in [((17, 9, 11), 1.0), ((31, 6, 5), 4.0), ((2, 7, 3), 225.0), ((1, 4, 4), 1.0), ((40, 3, 2), 1024.0)]:
@@ -175,19 +177,19 @@ def test_window_cost_picks_the_window_where_distances_are_short(rng):
     """The model's choice: a dense surface (random sites, the VTK head's noisy
     segmentation) leaves short distances and takes the window; one ball in a wide box
     leaves long ones and keeps the envelopes. The pilot writes nothing into the pass."""
-    from core.distance import exact
-    from core.shapes import ball
+    from core.field.distance import exact, window
+    from core.field.shapes import ball
     dense = exact._row_squared(rng.random((64, 64, 64)) < 0.05, 1.0, np.float32)
     far = exact._row_squared(surface_voxels(ball(96, 30)), 1.0, np.float32)
     for f, want in ((dense, True), (far, False)):
         before = f.copy()
         for axis in (0, 1):
-            assert (exact.window_cost(f, axis, 1.0) < exact._WINDOW_BELOW) == want
+            assert (window.window_cost(f, axis, 1.0) < window._WINDOW_BELOW) == want
         assert np.array_equal(f, before)
 
 
 def test_integer_weights_are_refused_where_float32_would_round():
-    from core.distance.exact import integer_weights
+    from core.field.distance.exact import integer_weights
     assert integer_weights((1.5, 3.2, 3.2), (4, 91, 8)) is None       # 2 k n**2 reaches 2**24
     assert integer_weights((1.5, 3.2, 3.2), (4, 90, 8)) is not None
     assert integer_weights((1.5, 3.2, 3.2), (93, 64, 64))[0].tolist() == [225, 1024, 1024]
@@ -207,7 +209,7 @@ def test_exact_on_the_cthead_matches_scipy():
 def test_exact_on_headsq_with_file_spacing(way):
     """The volume the window was made for, both ways: SciPy's squared distances bit for bit
     in whole units of 0.1 mm."""
-    from core.distance.exact import integer_weights
+    from core.field.distance.exact import integer_weights
     g = read_nrrd(dataset("volumes", "vtk_headsq.nhdr"))
     out = distance_field(g, 1000)
     assert tuple(out.spacing) == (1.5, 3.2, 3.2)
@@ -330,15 +332,15 @@ def test_brute_refuses_large_volumes():
 def test_band_crops_to_the_sites_box_without_changing_a_voxel(rng, spacing, monkeypatch):
     """Sites in one corner of a large array: the band transform runs on their box widened by
     the band (each voxel outside it is farther than the band along one axis alone)."""
-    from core.distance import exact
+    from core.field.distance import band as banded, exact
     sites = np.zeros((40, 50, 60), bool)
     sites[3:9, 30:44, 2:12] = rng.random((6, 14, 10)) < 0.05
     sp, band = np.asarray(spacing, float), 4.0
-    box = exact._band_box(sites, sp, band)
+    box = banded._band_box(sites, sp, band)
     assert box is not None and np.prod([s.stop - s.start for s in box]) < 0.2 * sites.size
-    cropped = exact.edt_squared_band(sites, sp, band)
-    monkeypatch.setattr(exact, "_band_box", lambda *a: None)
-    assert np.array_equal(cropped, exact.edt_squared_band(sites, sp, band))
+    cropped = banded.edt_squared_band(sites, sp, band)
+    monkeypatch.setattr(banded, "_band_box", lambda *a: None)
+    assert np.array_equal(cropped, banded.edt_squared_band(sites, sp, band))
     d2 = exact.edt(sites, sp).astype(np.float64) ** 2
     near = d2 <= band ** 2
     np.testing.assert_allclose(cropped[near], d2[near], rtol=1e-5)
@@ -351,14 +353,14 @@ def test_band_crops_to_the_sites_box_without_changing_a_voxel(rng, spacing, monk
 def test_band_passes_in_whole_units_agree_with_float32(rng, spacing, band, dtype, monkeypatch):
     """Squared spacings that are whole multiples of one unit run the band in uint8/uint16:
     the same voxels as the float32 passes (to float32's rounding where the unit is not 1)."""
-    from core.distance import exact
+    from core.field.distance import band as banded, exact
     sp = np.asarray(spacing, float)
-    units = exact._band_units(sp, band)
+    units = banded._band_units(sp, band)
     assert (units is None) if dtype is None else units[3] is dtype
     sites = rng.random((30, 34, 38)) < 0.01
-    whole = exact.edt_squared_band(sites, sp, band)
-    monkeypatch.setattr(exact, "_band_units", lambda *a: None)
-    floats = exact.edt_squared_band(sites, sp, band)
+    whole = banded.edt_squared_band(sites, sp, band)
+    monkeypatch.setattr(banded, "_band_units", lambda *a: None)
+    floats = banded.edt_squared_band(sites, sp, band)
     if dtype is not None and np.all(np.asarray(units[0]) * units[1] == sp ** 2):
         assert np.array_equal(whole, floats)  # unit 1 in the float passes too: every value exact
     np.testing.assert_allclose(whole, floats, rtol=2e-7 * 64, atol=0)

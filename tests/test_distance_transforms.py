@@ -7,11 +7,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from core.distance import distance_field, segment, surface_voxels, unsigned_distance
-from core.distance.exact import edt_squared
-from core.distance.vector import vector_sites
-from core.io import read_nrrd
-from core.shapes import ball
+from core.field.distance import distance_field, segment, surface_voxels, unsigned_distance
+from core.field.distance.exact import edt_squared
+from core.field.distance.vector import vector_sites
+from core.field.io import read_nrrd
+from core.field.shapes import ball
 
 SPACINGS = [(1, 1, 1), (2.0, 1.0, 1.0), (0.7, 1.3, 1.0), (1, 1, 10)]
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from conftest import dataset
 
-from core.grid import Grid
-from core.io import read_nrrd, read_raw, read_volume, write_nrrd
+from core.field.grid import Grid
+from core.field.io import read_nrrd, read_raw, read_volume, write_nrrd
 
 
 def test_raw_round_trip_with_byte_order_and_gzip(tmp_path, rng):
@@ -107,7 +107,7 @@ def test_grid_rejects_bad_geometry():
 
 
 def test_png_round_trip_and_atomic_write(tmp_path, rng):
-    from core.image import read_png, write_png
+    from core.output.png import read_png, write_png
     img = rng.random((7, 9, 4))
     img[0, 0] = [2.0, -1.0, np.nan, 0.5]  # clamped, NaN -> 0
     write_png(tmp_path / "a.png", img)
@@ -124,7 +124,7 @@ def test_png_round_trip_and_atomic_write(tmp_path, rng):
 @pytest.mark.parametrize("lo, hi", [((0, 0, 0), (0, 0, 0)), ((-2, 0, 1), (5, 0, 4)), ((4, 4, 4), (6, 6, 6)),
                                     ((-9, -9, -9), (-5, -5, -5))])
 def test_swept_minimum_against_a_plain_loop(lo, hi):
-    from core.grid import swept_minimum
+    from core.field.grid import swept_minimum
     v = np.random.default_rng(1).random((7, 9, 11)).astype(np.float32)
     out = swept_minimum(Grid(v, (1, 1, 1), (0, 0, 0)), lo, hi).values
     # Window: offsets in the (x, y, z) box widened by 3 voxels; outside the grid, the edge
@@ -157,7 +157,7 @@ def test_sampling_off_the_grid_nan_and_infinite_points_and_thin_axes(rng):
 
 
 def test_axis_lipschitz_bounds_the_trilinear_slope(rng):
-    from core.grid import axis_lipschitz
+    from core.field.grid import axis_lipschitz
     idx = np.indices((20, 21, 22)).astype(float)
     spacing = np.array([0.5, 1.0, 2.0])  # (z, y, x)
     world = idx * spacing[:, None, None, None]

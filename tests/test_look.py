@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 from conftest import raw_ball
 
-from core.fields import feature_size, load_source
-from core.look import measure, object_camera
+from core.field.build import feature_size, load_source
+from bench.look_measures import measure, object_camera
 from core.scene import FieldCache, render
-from core.shapes import box_mesh, icosphere
+from core.field.shapes import box_mesh, icosphere
 
 SRC = {"type": "shape", "name": "dodecahedron"}
 CACHE = FieldCache(capacity=4)
@@ -62,7 +62,7 @@ def test_feature_size_follows_thickness_not_length():
 
 
 def test_obj_files_turn_z_up_as_blender_reads_them(tmp_path):
-    from core.io import read_mesh
+    from core.field.io import read_mesh
     obj = tmp_path / "t.obj"
     obj.write_text("v 1 2 3\nv 4 5 6\nv 7 8 10\nf 1 2 3\n")
     v, f = read_mesh(obj)  # Blender's importer: forward -Z, up Y, so (x, y, z) -> (x, -z, y)
@@ -78,8 +78,8 @@ def test_obj_files_turn_z_up_as_blender_reads_them(tmp_path):
 
 
 def test_a_scan_with_its_head_at_minus_z_is_turned_not_mirrored(tmp_path):
-    from core.grid import Grid
-    from core.io import write_nrrd
+    from core.field.grid import Grid
+    from core.field.io import write_nrrd
     vals = np.zeros((6, 5, 4), np.float32)
     vals[0, 0, 0] = vals[0, 0, 3] = 1  # two voxels at the lowest z and y, x = 0 and 3
     path = tmp_path / "v.nrrd"
@@ -91,9 +91,9 @@ def test_a_scan_with_its_head_at_minus_z_is_turned_not_mirrored(tmp_path):
 
 
 def test_the_field_grows_a_scan_only_where_the_texture_reaches():
-    from core.fields import reach, room_for
-    from core.grid import Grid
-    from core.schema import validate
+    from core.field.build import reach, room_for
+    from core.field.grid import Grid
+    from core.description.schema import validate
     s = validate({"texture": {"preset": "fire"}, "r_outer": 0.1})
     needs = reach(s, 1.0)
     below, above = np.array(needs[3]), np.array(needs[4])
@@ -125,8 +125,8 @@ def test_fur_strands_do_not_depend_on_the_fields_voxel_size():
 def test_a_volume_keeps_its_voxels_unless_the_field_asks_for_others(tmp_path):
     """Field resolution and voxel size resample a scan to cubic voxels (an anisotropic one
     included); without them the scan's own voxels serve."""
-    from core.fields import build_field
-    from core.schema import validate
+    from core.field.build import build_field
+    from core.description.schema import validate
     h = np.array([2.0, 1.0, 1.0])  # z, y, x
     src = raw_ball(tmp_path / "b.raw", h, 32, 9)
     own = build_field(validate({"source": src, "texture": {"preset": "noise"}}))

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from core.march import camera_rays, march, ray_box
+from core.render.march import camera_rays, march, ray_box
 from core.scene import render, validate
-from core.soft import soft_sphere
+from core.texture.soft import soft_sphere
 
 
 def test_ray_box_axis_parallel_face_and_miss():
@@ -88,7 +88,7 @@ def test_skipping_gives_the_same_image_with_fewer_samples():
 
 
 def test_understated_displacement_bound_changes_the_image(monkeypatch):
-    import core.render as sc
+    import core.render.frame as sc
     scene = {"image": {"width": 48, "height": 48}, "field": {"resolution": 64},
              "texture": {"preset": "noise", "amplitude": 0.6}, "r_outer": 0.05}
     a, _ = render({**scene, "march": {"skip": True}})
@@ -135,7 +135,7 @@ def test_a_missed_pixel_is_exactly_the_background():
 
 
 def test_plateau_normals_are_finite():
-    from core.texture import make_sampler, validate_texture
+    from core.texture.chain import make_sampler, validate_texture
     flat = lambda p: np.full(len(p), -1.0)  # deep inside: D = 1, gradient 0
     sample = make_sampler(validate_texture({"chain": [], "colour": {"model": "solid", "rgb": [1, 1, 1]}}),
                           flat, lambda p: np.zeros_like(p), 0.0, 0.5)
@@ -144,7 +144,7 @@ def test_plateau_normals_are_finite():
 
 
 def test_every_preset_renders_and_they_differ():
-    from core.presets import names
+    from core.texture.presets import names
     imgs = {}
     for name in names():
         img, info = render({"image": {"width": 32, "height": 32}, "field": {"resolution": 24},
@@ -159,7 +159,7 @@ def test_every_preset_renders_and_they_differ():
 
 
 def test_shared_parameter_overrides_reach_every_warp():
-    from core.presets import load
+    from core.texture.presets import load
     tex = load("melting_fire", frequency=7.0, amplitude=0.3)
     warps = [s for s in tex["chain"] if s["op"] == "warp"]
     assert len(warps) == 2 and all(s["frequency"] == 7.0 and s["amplitude"] == 0.3 for s in warps)
@@ -169,9 +169,9 @@ def test_shared_parameter_overrides_reach_every_warp():
 
 def test_displacement_box_is_one_sided_for_turbulence_and_per_axis():
     from types import SimpleNamespace
-    from core.operations import OPS
-    from core.texture import displacement_bound, displacement_box, validate_texture
-    from core.presets import load
+    from core.texture.operations import OPS
+    from core.texture.chain import displacement_bound, displacement_box, validate_texture
+    from core.texture.presets import load
     fire = validate_texture(load("fire"))  # turbulence along z, sign -1: lookups only move down
     lo, hi = displacement_box(fire)
     assert np.all(lo[:2] == 0) and np.all(hi == 0) and lo[2] < 0
@@ -235,7 +235,7 @@ def test_packed_march_matches_each_ray_marched_alone(rng):
 
 
 def test_samplers_see_bounded_chunks_and_the_image_does_not_change(monkeypatch, rng):
-    import core.march as march_module
+    import core.render.march as march_module
     n = 2000
     o = np.column_stack([rng.uniform(-1, 1, (n, 2)), np.full(n, -3.0)])
     d = np.tile([0.0, 0.0, 1.0], (n, 1))

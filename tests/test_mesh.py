@@ -3,13 +3,13 @@ import numpy as np
 import pytest
 from conftest import dataset
 
-from core.distance import distance_field
-from core.io import read_mesh
-from core.mesh import combine, mesh_distance_field, voxelize
-from core.triangles import Triangles, check_mesh, point_triangle_distance, triangulate
-from core.winding import winding_number
+from core.field.distance import distance_field
+from core.field.io import read_mesh
+from core.field.mesh.distance import combine, mesh_distance_field, voxelize
+from core.field.mesh.triangles import Triangles, check_mesh, point_triangle_distance, triangulate
+from core.field.mesh.winding import winding_number
 from reference import mesh_distance, point_triangle_d2
-from core.shapes import box_mesh, icosphere
+from core.field.shapes import box_mesh, icosphere
 
 
 def brute(v, f, points):
@@ -241,7 +241,7 @@ def test_fast_winding_numbers_stay_near_the_exact_sum():
 
 
 def test_sign_propagation_takes_the_city_block_nearest_seed():
-    from core.mesh import _propagate_sign
+    from core.field.mesh.topology import propagate_sign as _propagate_sign
     rng = np.random.default_rng(4)
     seeded = rng.random((30, 20, 25)) < 0.05
     inside = rng.random(seeded.shape) < 0.5
@@ -287,7 +287,7 @@ def _soup(seed, boxes=8, strays=12):
 
 
 def test_connected_parts_counts_by_position():
-    from core.mesh import connected_parts, weld
+    from core.field.mesh.topology import connected_parts, weld
     v, f = box_mesh()
     assert np.array_equal(connected_parts(weld(v, f)), np.zeros(12))
     assert np.array_equal(connected_parts(weld(*_unwelded(v, f))), np.zeros(12))  # an STL's own vertices
@@ -334,7 +334,7 @@ def test_sign_does_not_depend_on_how_vertices_are_shared(solid):
 
 
 def test_weld_tolerance_merges_vertices_that_nearly_coincide():
-    from core.mesh import snap, weld
+    from core.field.mesh.distance import snap, weld
     v, f = _unwelded(*_l_prism())
     jitter = v + np.random.default_rng(0).uniform(-1e-7, 1e-7, v.shape)
     assert len(np.unique(weld(jitter, f))) == len(v)  # exact: nothing merges
@@ -377,7 +377,7 @@ def test_shared_meshes_round_tripped_through_stl_keep_their_fields(tmp_path, nam
 def _lattice_case(v, f, n=24):
     """A closed mesh in index units on an n^3 lattice: every point's crossing count, and
     the exact winding number's whole value where it is clear of the surface."""
-    from core.winding import lattice_winding
+    from core.field.mesh.winding import lattice_winding
     zyx = np.indices((n, n, n)).reshape(3, -1).T
     p = zyx[:, ::-1].astype(np.float64)
     got = lattice_winding(Triangles(v, f).verts, (n, n, n), zyx)
@@ -420,7 +420,7 @@ def test_crossing_counts_are_the_whole_winding_number_of_closed_surfaces(case):
 
 
 def test_closed_faces_tell_closed_parts_from_sheets_and_rims():
-    from core.mesh import closed_faces, weld
+    from core.field.mesh.distance import closed_faces, weld
     box = box_mesh()
     sheet = (np.array([[0, 0, 5.0], [1, 0, 5], [0, 1, 5]]), np.array([[0, 1, 2]]))
     v, f = combine([box, sheet])
@@ -436,9 +436,9 @@ def test_closed_faces_tell_closed_parts_from_sheets_and_rims():
 
 @pytest.mark.parametrize("pairs", [1 << 17, 100])  # one chunk; chunks shorter than a run
 def test_winding_on_lines_is_the_exact_sum_on_runs_and_lone_points(pairs, monkeypatch):
-    import core.winding
-    from core.winding import winding_on_lines
-    monkeypatch.setattr(core.winding, "_PAIRS", pairs)
+    import core.field.mesh.winding
+    from core.field.mesh.winding import winding_on_lines
+    monkeypatch.setattr(core.field.mesh.winding, "_PAIRS", pairs)
     rng = np.random.default_rng(4)
     v = rng.uniform(-1, 1, (30, 3))
     f = rng.integers(0, 30, (25, 3))
@@ -459,8 +459,8 @@ def test_a_small_box_poking_through_the_middle_of_a_large_face():
     vb, fb = box_mesh((4.0, 4.0, 4.0))
     vs, fs = box_mesh((0.5, 0.5, 0.6), (-1.0, -1.3, 2.0))
     v, f = combine([(vb, fb), (vs, fs)])
-    from core.mesh import weld, connected_parts
-    from core.triangles import crossed_faces
+    from core.field.mesh.distance import weld, connected_parts
+    from core.field.mesh.triangles import crossed_faces
     fw = weld(v, f)
     crossed = crossed_faces(Triangles(v, f), fw, connected_parts(fw), across=True)
     assert crossed[2] and not crossed[3]  # the top's triangle (4, 5, 6), not (5, 7, 6)
@@ -470,7 +470,7 @@ def test_a_small_box_poking_through_the_middle_of_a_large_face():
 
 
 def test_crossed_faces_on_pairs_of_triangles():
-    from core.triangles import crossed_faces
+    from core.field.mesh.triangles import crossed_faces
     t = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0]])
     cases = {  # second triangle, whether they meet
         "through": (np.array([[0.5, 0.5, -1], [0.5, 0.5, 1], [3, 3, 0.2]]), True),

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from core.dmf import bias, gain, schlick_bias, schlick_gain
-from core.noise import NOISE_PEAK, bozo, fractal, noise, turbulence
+from core.texture.dmf import bias, gain, schlick_bias, schlick_gain
+from core.texture.noise import NOISE_PEAK, bozo, fractal, noise, turbulence
 
 
 def test_permutations_are_permutations():
-    from core.noise import permutation
+    from core.texture.noise import permutation
     for seed in (0, 1, 12345):
         p = permutation(seed)
         assert p.shape == (512,) and sorted(p[:256].tolist()) == list(range(256))
@@ -115,7 +115,7 @@ def test_out_of_range_parameters_are_refused(f):
 
 
 def test_soft_object_and_sphere():
-    from core.soft import soft_object, soft_sphere
+    from core.texture.soft import soft_object, soft_sphere
     d = np.array([-1.0, 0.0, 0.25, 0.5, 0.75, 1.0, 2.0, np.nan])
     np.testing.assert_allclose(soft_object(d, 0.0, 1.0), [1, 1, 0.75, 0.5, 0.25, 0, 0, 0])
     np.testing.assert_allclose(soft_object(d, -1.0, 1.0)[:3], [1, 0.5, 0.375])
@@ -128,7 +128,7 @@ def test_soft_object_and_sphere():
 
 
 def test_sine_control_and_phase():
-    from core.texture import make_sampler, validate_texture
+    from core.texture.chain import make_sampler, validate_texture
     tex = validate_texture({"chain": [{"op": "sine", "axis": "x", "frequency": 1.0, "depth": 1.0, "phase": 0.25}],
                             "colour": {"model": "ramp", "stops": [[0, 0, 0, 0], [1, 1, 1, 1]]}})
     sample = make_sampler(tex, lambda p: np.full(len(p), -1.0), lambda p: np.zeros_like(p), 0.0, 1.0)
@@ -140,7 +140,7 @@ def test_sine_control_and_phase():
 @pytest.mark.parametrize("octaves", [3, 4.5, 6])
 @pytest.mark.parametrize("absolute", [True, False])
 def test_octave_sums_taken_in_parts_are_the_whole_bit_for_bit(rng, octaves, absolute):
-    from core.noise import octave_peak, octave_sum
+    from core.texture.noise import octave_peak, octave_sum
     p = rng.uniform(-40, 40, (2000, 3))
     whole = octave_sum(p, octaves, 3, np.float32, absolute)
     first = octave_sum(p, octaves, 3, np.float32, absolute, stop=2)
@@ -154,7 +154,7 @@ def test_octave_sums_taken_in_parts_are_the_whole_bit_for_bit(rng, octaves, abso
 @pytest.mark.parametrize("kind,axes", [("turbulence", "z"), ("fractal", "xyz"), ("turbulence", "xyz")])
 def test_a_split_warp_finishes_as_the_whole_warp_inside_its_box(rng, kind, axes):
     from types import SimpleNamespace
-    from core.operations import OPS
+    from core.texture.operations import OPS
     st = {"op": "warp", "kind": kind, "amplitude": 0.8, "frequency": 1.7, "octaves": 5, "axes": axes, "sign": -1.0}
     ctx = SimpleNamespace(seed=2, index=1)
     p = rng.uniform(-5, 5, (3000, 3))
@@ -170,7 +170,7 @@ def test_a_split_warp_finishes_as_the_whole_warp_inside_its_box(rng, kind, axes)
 
 def _sphere_sampler(preset_chain, lipschitz, scale=1.0):
     """A texture on a sphere of radius 2 whose distance is ``scale`` times the true one."""
-    from core.texture import make_sampler, validate_texture
+    from core.texture.chain import make_sampler, validate_texture
     tex = validate_texture({"chain": preset_chain, "colour": {"model": "ramp", "emission": 1.0,
                                                               "stops": [[0, 0, 0, 0], [1, 1, 0.5, 0]]}})
     dist = lambda p: scale * (np.linalg.norm(p, axis=1) - 2.0)  # noqa: E731
@@ -183,7 +183,7 @@ FIRE_CHAIN = [{"op": "warp", "kind": "turbulence", "amplitude": 1.5, "frequency"
 
 
 def test_dropping_points_the_rest_of_a_warp_cannot_reach_changes_no_density(rng, monkeypatch):
-    from core import texture
+    from core.texture import chain as texture
     p = rng.uniform(-3, 3, (40000, 3)) + [0, 0, 2]  # much of it above the sphere, in the fire's reach
     calls = []
     real = texture.soft_object
@@ -202,7 +202,7 @@ def test_dropping_points_the_rest_of_a_warp_cannot_reach_changes_no_density(rng,
 
 def test_chains_whose_density_steps_can_fill_zero_are_not_split(rng, monkeypatch):
     """Fur fills D = 0 with filaments, whose samples would then see the unfinished warp."""
-    from core import texture
+    from core.texture import chain as texture
     seen = []
     real = texture.soft_object
     monkeypatch.setattr(texture, "soft_object", lambda d, ri, ro: (seen.append(np.isinf(d).any()), real(d, ri, ro))[1])

@@ -4,10 +4,10 @@ import threading
 import numpy as np
 import pytest
 
-import core.march as march_module
-from core.march import march
-from core.pixels import auto_levels, refine
-from core.render import Cancelled
+import core.render.march as march_module
+from core.render.march import march
+from core.render.pixels import auto_levels, refine
+from core.render.frame import Cancelled
 from core.scene import render, validate
 
 

@@ -5,12 +5,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from conftest import dataset
 
-from core.mesh import mesh_distance_field
-from core.triangles import Triangles, _closest, _pair_d2, check_mesh
-from core.shapes import box_mesh, icosphere
-from core.voronoi import cone_extent, edge_regions, face_regions, scan, vertex_regions
-from core.io import read_mesh
-from core.parallel import map_chunks
+from core.field.mesh.distance import mesh_distance_field
+from core.field.mesh.triangles import Triangles, _closest, _pair_d2, check_mesh
+from core.field.shapes import box_mesh, icosphere
+from core.field.mesh.voronoi import cone_extent, edge_regions, face_regions, scan, vertex_regions
+from core.field.io import read_mesh
+from core.field.parallel import map_chunks
 from reference import mesh_distance, point_triangle_d2
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from .noise import bozo
 from .operations import OPS
-from .params import Param, check, to_world as _params_to_world
+from ..plugin import Param, check, to_world as _params_to_world
 from .soft import soft_object
 
 TEXTURE_PARAMS = {

@@ -37,12 +37,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fields import world_textures
-from .grid import gradient
-from .params import check
-from .render import finest_detail, later, medium
-from .schema import validate
-from .texture import LIGHT_PARAMS, is_emissive, keeps_solid, move_bound
+from ..field.build import world_textures
+from ..field.grid import gradient
+from ..plugin import check
+from ..render.frame import finest_detail, later, medium
+from ..description.schema import validate
+from ..texture.chain import LIGHT_PARAMS, is_emissive, keeps_solid, move_bound
 
 LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
 CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1}

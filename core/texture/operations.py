@@ -30,7 +30,7 @@ import numpy as np
 
 from . import dmf
 from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
-from .params import Param
+from ..plugin import Param
 
 AXES = {"x": 0, "y": 1, "z": 2}
 WARP_KINDS = ("noise", "turbulence", "fractal")

@@ -14,7 +14,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ..operations import OPS
-from ..texture import TEXTURE_PARAMS
+from ..chain import TEXTURE_PARAMS
 
 _DIR = Path(__file__).resolve().parent
 OVERRIDES = tuple(k for op in OPS.values() for k in op.shared) + ("opacity", "seed")

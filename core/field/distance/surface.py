@@ -36,7 +36,7 @@ def erode26(mask):
     The 3x3x3 cube erosion is separable, so it is three 1-D erosions.
     """
     # Two buffers in the array's own (C) order: copies of moved axes would transpose the
-    # memory, and every later pass would then stride through it (20x slower here).
+    # memory, and every later pass would then stride through it.
     a, b = mask.copy(), np.empty_like(mask)
     for axis in range(3):
         def cut(s):

@@ -11,15 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import animation, control
-from .cache import FieldCache, fingerprint
-from .fields import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
-from .grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
+from ..description import animation, control
+from ..field.cache import FieldCache, fingerprint
+from ..field.build import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
+from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
 from .march import auto_camera, camera_rays, march, pixel_size, ray_box
-from .noise import pixel_jitter
+from ..texture.noise import pixel_jitter
 from .pixels import auto_levels, check_adaptive, refine
-from .schema import validate
-from .texture import displacement_bound, displacement_box, finest_length, make_sampler, splits, surface_reach
+from ..description.schema import validate
+from ..texture.chain import displacement_bound, displacement_box, finest_length, make_sampler, splits, surface_reach
 
 
 class Cancelled(Exception):

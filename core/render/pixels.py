@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import Param, check
+from ..plugin import Param, check
 
 MAX_LEVELS = 6
 ADAPTIVE_PARAMS = {

@@ -6,7 +6,7 @@ import zlib
 
 import numpy as np
 
-from .io import atomic_write
+from ..field.io import atomic_write
 
 
 def to_uint8(rgba):

@@ -19,7 +19,7 @@ from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 
 import numpy as np
 
-from .parallel import THREADS
+from ..field.parallel import THREADS
 
 
 def camera_rays(camera, width, height, pixels=None):

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import io
-from .cache import fingerprint
-from .mesh import mesh_distance_field
-from .params import Param, check
+from ..field import io
+from ..field.cache import fingerprint
+from ..field.mesh.distance import mesh_distance_field
+from ..plugin import Param, check
 
 BARE = {"chain": []}  # the soft object itself, untextured
 

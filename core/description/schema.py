@@ -10,12 +10,14 @@ import copy
 
 import numpy as np
 
-from . import animation, presets
+from . import animation
+
+from ..texture import presets
 from .control import BARE, validate_clip
-from .fields import FIELD_RESOLUTION, check_source
-from .params import Param, check
-from .pixels import check_adaptive
-from .texture import LIGHT_PARAMS, validate_texture
+from ..field.build import FIELD_RESOLUTION, check_source
+from ..plugin import Param, check
+from ..render.pixels import check_adaptive
+from ..texture.chain import LIGHT_PARAMS, validate_texture
 
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .parallel import map_chunks
+from ..parallel import map_chunks
 
 
 def solid_angle(tri, idx, x):
@@ -50,7 +50,7 @@ def winding_number(tri, points, exclude=None, exact_below=2048):
     ex = np.full(x.shape[0], -1) if exclude is None else np.asarray(exclude)
     if m <= exact_below:
         # Chunks of about 128k point-triangle pairs: the sum's dozen temporaries then stay
-        # in cache (at 2M pairs they did not, and it ran 3.6x slower).
+        # in cache, where larger chunks spill out of it and run several times slower.
         step = max(1, _PAIRS // m)
         ids = np.arange(m)
 
@@ -178,8 +178,9 @@ class WindingTree:
         return acc + np.bincount(pt, weights=om, minlength=k)
 
 
-_CLUSTER_ABOVE = 600  # faces: above, the sign's winding numbers use the tree (measured: exact sums cost
-# about 30 ns a point-triangle pair, the tree 15-55 us a point, so the exact sum wins below ~600)
+# Faces: above this many, the sign's winding numbers use the tree; below, the exact sum is
+# cheaper (its cost per point grows with the faces, the tree's barely).
+_CLUSTER_ABOVE = 600
 
 
 def _centroid_winding(tri):

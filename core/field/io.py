@@ -12,7 +12,7 @@ import tempfile
 import numpy as np
 
 from .grid import Grid, as_spacing
-from .triangles import triangulate
+from .mesh.triangles import triangulate
 
 _NRRD_TYPES = {
     "int8": "i1", "signed char": "i1", "int8_t": "i1",

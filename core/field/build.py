@@ -15,10 +15,10 @@ from . import io, shapes
 from .cache import FieldCache, fingerprint
 from .distance import distance_field, segment
 from .grid import Grid, resample
-from .mesh import mesh_distance_field
-from .soft import check_radii
-from .texture import displacement_bound, displacement_box, exact_reach, surface_reach, to_world
-from .triangles import check_mesh
+from .mesh.distance import mesh_distance_field
+from ..texture.soft import check_radii
+from ..texture.chain import displacement_bound, displacement_box, exact_reach, surface_reach, to_world
+from .mesh.triangles import check_mesh
 
 SHAPES = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3), "box": shapes.box_mesh}
 

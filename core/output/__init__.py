@@ -1,0 +1,1 @@
+"""What a render or bake writes: image and volume formats, PNG, baked voxel grids, OpenVDB."""
