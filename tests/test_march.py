@@ -114,7 +114,7 @@ def test_camera_rays_are_unit_and_centred():
     ({"image": {"width": 0}}, "image.width"),
     ({"texture": {"preset": "nope"}}, "unknown preset"),
     ({"texture": {"chain": [{"op": "bias", "b": 2}]}}, "must lie in"),
-    ({"texture": {"chain": [{"op": "twirl"}]}}, "unknown op"),
+    ({"texture": {"chain": [{"op": "twirl"}]}}, "unknown texture operation"),
     ({"march": {"step": -1}}, "march.step"),
     ({"colour": 1}, "unknown scene key"),
     ({"r_inner": 0.5, "r_outer": 0.1}, "r_inner must be smaller"),
@@ -135,7 +135,8 @@ def test_a_missed_pixel_is_exactly_the_background():
 
 
 def test_plateau_normals_are_finite():
-    from core.texture.chain import make_sampler, validate_texture
+    from core.texture.chain import validate_texture
+    from core.texture.sampler import make_sampler
     flat = lambda p: np.full(len(p), -1.0)  # deep inside: D = 1, gradient 0
     sample = make_sampler(validate_texture({"chain": [], "colour": {"model": "solid", "rgb": [1, 1, 1]}}),
                           flat, lambda p: np.zeros_like(p), 0.0, 0.5)

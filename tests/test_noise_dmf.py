@@ -128,7 +128,8 @@ def test_soft_object_and_sphere():
 
 
 def test_sine_control_and_phase():
-    from core.texture.chain import make_sampler, validate_texture
+    from core.texture.chain import validate_texture
+    from core.texture.sampler import make_sampler
     tex = validate_texture({"chain": [{"op": "sine", "axis": "x", "frequency": 1.0, "depth": 1.0, "phase": 0.25}],
                             "colour": {"model": "ramp", "stops": [[0, 0, 0, 0], [1, 1, 1, 1]]}})
     sample = make_sampler(tex, lambda p: np.full(len(p), -1.0), lambda p: np.zeros_like(p), 0.0, 1.0)
@@ -170,7 +171,8 @@ def test_a_split_warp_finishes_as_the_whole_warp_inside_its_box(rng, kind, axes)
 
 def _sphere_sampler(preset_chain, lipschitz, scale=1.0):
     """A texture on a sphere of radius 2 whose distance is ``scale`` times the true one."""
-    from core.texture.chain import make_sampler, validate_texture
+    from core.texture.chain import validate_texture
+    from core.texture.sampler import make_sampler
     tex = validate_texture({"chain": preset_chain, "colour": {"model": "ramp", "emission": 1.0,
                                                               "stops": [[0, 0, 0, 0], [1, 1, 0.5, 0]]}})
     dist = lambda p: scale * (np.linalg.norm(p, axis=1) - 2.0)  # noqa: E731
@@ -183,7 +185,7 @@ FIRE_CHAIN = [{"op": "warp", "kind": "turbulence", "amplitude": 1.5, "frequency"
 
 
 def test_dropping_points_the_rest_of_a_warp_cannot_reach_changes_no_density(rng, monkeypatch):
-    from core.texture import chain as texture
+    from core.texture import sampler as texture
     p = rng.uniform(-3, 3, (40000, 3)) + [0, 0, 2]  # much of it above the sphere, in the fire's reach
     calls = []
     real = texture.soft_object
@@ -202,7 +204,7 @@ def test_dropping_points_the_rest_of_a_warp_cannot_reach_changes_no_density(rng,
 
 def test_chains_whose_density_steps_can_fill_zero_are_not_split(rng, monkeypatch):
     """Fur fills D = 0 with filaments, whose samples would then see the unfinished warp."""
-    from core.texture import chain as texture
+    from core.texture import sampler as texture
     seen = []
     real = texture.soft_object
     monkeypatch.setattr(texture, "soft_object", lambda d, ri, ro: (seen.append(np.isinf(d).any()), real(d, ri, ro))[1])

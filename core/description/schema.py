@@ -17,7 +17,8 @@ from .control import BARE, validate_clip
 from ..field.build import FIELD_RESOLUTION, check_source
 from ..plugin import Param, check
 from ..render.pixels import check_adaptive
-from ..texture.chain import LIGHT_PARAMS, validate_texture
+from ..texture.chain import validate_texture
+from ..texture.colour import LIGHT_PARAMS
 
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},

@@ -42,7 +42,8 @@ from ..field.grid import gradient
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
 from ..description.schema import validate
-from ..texture.chain import LIGHT_PARAMS, is_emissive, keeps_solid, move_bound
+from ..texture.chain import is_emissive, keeps_solid, move_bound
+from ..texture.colour import LIGHT_PARAMS
 
 LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
 CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1}

@@ -19,7 +19,8 @@ from .march import auto_camera, camera_rays, march, pixel_size, ray_box
 from ..texture.noise import pixel_jitter
 from .pixels import auto_levels, check_adaptive, refine
 from ..description.schema import validate
-from ..texture.chain import displacement_bound, displacement_box, finest_length, make_sampler, splits, surface_reach
+from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
+from ..texture.sampler import make_sampler, splits
 
 
 class Cancelled(Exception):

@@ -19,8 +19,12 @@ scale to world units), its stage, its evaluation and what it means for the rende
 
 ``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
 chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
-operation, register an ``Op`` here; validation, world scaling, bounds, the command line's
-preset overrides and the add-on's panel follow from its declaration.
+operation, ``register(Op(...))`` (here or in your own module); validation, world scaling,
+bounds, preset overrides, the command line's ``--param`` and the add-on's panel rows,
+properties and user presets follow from its declaration. Parameters listed in ``shared``
+are the ones a preset override (and a panel row) sets, keyed by the operation: ``warp``'s
+``frequency`` is ``{"warp": {"frequency": 3}}`` in a texture, ``warp.frequency`` on the
+command line and ``ops.warp.frequency`` in the add-on.
 """
 from __future__ import annotations
 
@@ -30,7 +34,7 @@ import numpy as np
 
 from . import dmf
 from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
-from ..plugin import Param
+from ..plugin import Param, Registry
 
 AXES = {"x": 0, "y": 1, "z": 2}
 WARP_KINDS = ("noise", "turbulence", "fractal")
@@ -57,14 +61,37 @@ class Op:
     shared: tuple = field(default=())  # parameters a preset override sets on every such step
 
 
-OPS = {}
+STAGES = ("position", "density")
+UI_KINDS = ("number", "int", "bool", "choice")  # what a panel row can show
+
+
+def _complete(name, op):
+    if name != op.name:
+        raise ValueError(f"texture operation {op.name!r} registered as {name!r}")
+    if op.stage not in STAGES:
+        raise ValueError(f"texture operation {name!r}: stage must be one of {STAGES}, got {op.stage!r}")
+    if not callable(op.evaluate):
+        raise ValueError(f"texture operation {name!r} needs an evaluate function")
+    for key in op.shared:
+        if key not in op.params:
+            raise ValueError(f"texture operation {name!r} shares {key!r}, which it does not declare")
+        if op.params[key].kind not in UI_KINDS:
+            raise ValueError(f"texture operation {name!r}: shared parameter {key!r} is a {op.params[key].kind}; "
+                             f"presets and panels take {', '.join(UI_KINDS)}")
+
+
+OPS = Registry("texture operation", complete=_complete)
 
 
 def register(op):
-    if op.name in OPS:
-        raise ValueError(f"texture operation {op.name!r} is registered twice")
-    OPS[op.name] = op
-    return op
+    """Register an ``Op`` under its name: validation, world scaling, bounds, preset
+    overrides (``{"preset": ..., "<op>": {"<param>": value}}``), the command line's
+    ``--param`` and the add-on's panel then know it."""
+    return OPS.register(op.name, op)
+
+
+def unregister(name):
+    OPS.unregister(name)
 
 
 # ---- warp: noise, turbulence or fractal noise added to p (Fig. 4a-d) ----------------------
@@ -150,9 +177,9 @@ def _warp_split(st, p, ctx, first):
 
 register(Op("warp", {
     "kind": Param("noise", kind="choice", choices=WARP_KINDS),
-    "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, texture units"),
-    "frequency": Param(1.0, 0, 1e6, world="inverse", doc="noise cycles per texture unit"),
-    "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in"),
+    "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, texture units", soft=(0, 2)),
+    "frequency": Param(1.0, 0, 1e6, world="inverse", doc="noise cycles per texture unit", soft=(0, 64)),
+    "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in", soft=(1, 12)),
     "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
     "sign": Param(1.0, -1, 1),
 }, "position", _warp, box=_warp_box, split=_warp_split,
@@ -233,9 +260,9 @@ def _fur(st, D, ctx):
 
 
 register(Op("fur", {
-    "spacing": Param(0.03, 1e-6, 10, world="length", doc="distance between roots"),
-    "length": Param(0.1, 1e-6, 10, world="length", doc="filament length"),
-    "radius": Param(0.006, 1e-7, 10, world="length", doc="filament radius"),
-    "curl": Param(0.0, -1e3, 1e3, world="inverse", doc="turns per unit length"),
+    "spacing": Param(0.03, 1e-6, 10, world="length", doc="fur root spacing, texture units", soft=(1e-6, 0.5)),
+    "length": Param(0.1, 1e-6, 10, world="length", doc="fur filament length, texture units", soft=(1e-6, 1)),
+    "radius": Param(0.006, 1e-7, 10, world="length", doc="fur filament radius, texture units", soft=(1e-7, 0.1)),
+    "curl": Param(0.0, -1e3, 1e3, world="inverse", doc="fur turns per texture unit of length", soft=(-50, 50)),
 }, "density", _fur, bound=fur_reach, exact=fur_reach, finest=lambda st: st["radius"],
     shared=("spacing", "length", "radius", "curl"), doc="curled fur, Fig. 4e"))

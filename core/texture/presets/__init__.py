@@ -1,59 +1,100 @@
-"""Built-in textures (paper Fig. 4 and 10a), stored as JSON data beside this file.
+"""Presets (paper Fig. 4 and 10a): named textures, registered once in ``PRESETS``.
 
-A preset takes overrides of the parameters its operations share (``Op.shared`` in
-``core.operations``: a warp's ``frequency``, ``amplitude``, ``octaves``; fur's ``spacing``,
-``length``, ``radius``, ``curl``): an override applies to every step of that operation.
+The built-in ones are JSON data beside this file; ``register(name, texture)`` adds another
+(checked first). A scene names one with overrides of the parameters its operations share
+(``Op.shared`` in ``core.texture.operations``), keyed by operation, each applying to every
+step of that operation::
+
+    {"preset": "fire", "warp": {"frequency": 3.0, "octaves": 5}, "opacity": 4.0}
+
+A bare shared name (``"frequency": 3.0``) is shorthand for every operation that shares it.
 ``opacity`` is the texture's own; ``seed`` is accepted and belongs to the scene.
-``parameters(name)`` lists what a preset accepts, with its values.
+``parameters(name)`` lists what a preset sets, keyed "op.param" (and "opacity").
 """
 from __future__ import annotations
 
 import copy
 import json
-from functools import lru_cache
 from pathlib import Path
 
+from ...plugin import Registry
+from ..chain import TEXTURE_PARAMS, validate_texture
 from ..operations import OPS
-from ..chain import TEXTURE_PARAMS
 
 _DIR = Path(__file__).resolve().parent
-OVERRIDES = tuple(k for op in OPS.values() for k in op.shared) + ("opacity", "seed")
+OWN = ("opacity", "seed")  # overrides that are not an operation's
+
+
+def _complete(name, tex):
+    validate_texture(tex)
+
+
+PRESETS = Registry("preset", complete=_complete)
+
+
+def register(name, texture):
+    """Add a preset (a texture dict: chain, colour, opacity, ...), validated first."""
+    return PRESETS.register(name, copy.deepcopy(texture))
+
+
+def unregister(name):
+    PRESETS.unregister(name)
+
+
+for _path in sorted(_DIR.glob("*.json")):
+    register(_path.stem, json.loads(_path.read_text()))
 
 
 def names():
-    return sorted(p.stem for p in _DIR.glob("*.json"))
+    return sorted(PRESETS)
 
 
-@lru_cache(maxsize=None)
-def _read(name):
-    path = _DIR / f"{name}.json"
-    if not path.exists():
-        raise ValueError(f"unknown preset {name!r}; available: {', '.join(names())}")
-    return json.loads(path.read_text())
+def shared():
+    """Every override a preset can take: "op.param" for each operation's shared
+    parameters, then the texture's own."""
+    return [f"{name}.{key}" for name, op in OPS.items() for key in op.shared] + list(OWN)
+
+
+def _set_shared(tex, op, key, value):
+    for st in tex["chain"]:
+        if st["op"] == op:
+            st[key] = value
 
 
 def load(name, **overrides):
-    """The texture dict of preset ``name`` with shared-parameter overrides applied."""
-    tex = copy.deepcopy(_read(name))
+    """The texture dict of preset ``name`` with its overrides applied (see the module)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; available: {', '.join(names())}")
+    tex = copy.deepcopy(PRESETS[name])
     for key, value in overrides.items():
-        if key not in OVERRIDES:
-            raise ValueError(f"preset override {key!r} is not one of {OVERRIDES}")
-        if key == "opacity":
+        if key in OPS and OPS[key].shared:
+            if not isinstance(value, dict) or set(value) - set(OPS[key].shared):
+                raise ValueError(f"preset override {key!r} must be an object with some of "
+                                 f"{', '.join(OPS[key].shared)}, got {value!r}")
+            for k, v in value.items():
+                _set_shared(tex, key, k, v)
+        elif key == "opacity":
             tex[key] = value
-        for st in tex["chain"]:
-            if key in OPS[st["op"]].shared:
-                st[key] = value
+        elif key == "seed":
+            continue
+        elif any(key in op.shared for op in OPS.values()):
+            for op_name, op in OPS.items():
+                if key in op.shared:
+                    _set_shared(tex, op_name, key, value)
+        else:
+            raise ValueError(f"preset override {key!r} is not one of {', '.join(shared())} "
+                             f"(an operation's as {{\"op\": {{\"param\": value}}}}, or a shared name alone)")
     return tex
 
 
 def parameters(name):
-    """The overridable parameters preset ``name`` sets, with their values (from the first
-    step that sets each), and its opacity."""
+    """The overridable parameters preset ``name`` sets, keyed "op.param", with their values
+    (from the first step of that operation that sets each), and its "opacity"."""
     tex = load(name)
     out = {}
     for st in tex["chain"]:
         for key in OPS[st["op"]].shared:
             if key in st:
-                out.setdefault(key, float(st[key]))
+                out.setdefault(f"{st['op']}.{key}", st[key])
     out["opacity"] = float(tex.get("opacity", TEXTURE_PARAMS["opacity"].default))
     return out
