@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.field.build import load_source  # noqa: E402
+from core.field.sources import load_source  # noqa: E402
 from core.output.png import write_png  # noqa: E402
 from bench.look_measures import GOALS, measure, object_camera  # noqa: E402
 from core.texture.presets import names  # noqa: E402

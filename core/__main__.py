@@ -5,30 +5,33 @@ Errors are printed as one line on stderr with exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
 
 import numpy as np
 
-from .field import io, shapes
 from .description.animation import frame_path, frames
-from .description.control import CLIP_SHAPES, parse_clip, two_sided
-from .field.distance import distance_field, segment, surface_voxels
-from .field.build import VOLUME_UP
+from .description.control import clip_syntax, parse_clip, two_sided
+from .description.schema import DEFAULT
+from .field import io, shapes
+from .field.distance import METHODS, distance_field, segment, surface_voxels
 from .field.grid import Grid
-from .output.png import write_png
-from .texture.presets import names as _preset_names
+from .field.sources import VOLUME_UP
+from .output.formats import FORMATS, extensions, format_of
 from .render.frame import render, render_frames
+from .texture import presets
+from .texture.operations import OPS
 
 
 def _parser():
     p = argparse.ArgumentParser(prog="python -m core", description="Hypertexture core tools.")
     sub = p.add_subparsers(dest="command", required=True)
     f = sub.add_parser("field", help="compute and summarise the distance field of a volume")
-    f.add_argument("--volume", help="NRRD file (.nrrd/.nhdr); default: the built-in metaballs scene")
+    f.add_argument("--volume", help=f"{io.NRRD} file; default: the built-in metaballs scene")
     f.add_argument("--threshold", type=float, help="object = voxels >= threshold (default 0.5 for the built-in scene)")
-    f.add_argument("--method", default="exact", help="exact, vcvdt, vcvdt8, evdt, chamfer, cityblock, brute")
+    f.add_argument("--method", default="exact", help="the distance transform: " + ", ".join(METHODS) + " (default: exact)")
     f.add_argument("--band", type=float, help="exact only up to this world distance (faster)")
     f.add_argument("--isotropic", action="store_true", help="ignore the file's spacing; use unit voxels")
     f.add_argument("--unsigned", action="store_true", help="no negative distances inside")
@@ -36,14 +39,16 @@ def _parser():
     r = sub.add_parser("render", help="ray-march a hypertextured object to a PNG")
     r.add_argument("scene", nargs="?", help="scene description (JSON); default: the built-in scene")
     src = r.add_mutually_exclusive_group()
-    src.add_argument("--mesh", help="mesh file (OBJ, OFF, STL; PLY needs trimesh)")
-    src.add_argument("--volume", help="volume file (.nrrd/.nhdr), with --threshold")
+    src.add_argument("--mesh", help=f"mesh file ({io.MESH_FORMATS}; PLY needs trimesh)")
+    src.add_argument("--volume", help=f"volume file, {io.NRRD}, with --threshold")
     r.add_argument("--up", choices=sorted(set(io.UP_AXES) | set(VOLUME_UP)),
                    help="the file's up axis. Meshes: y or z (OBJ files are Y-up and turned Z-up as Blender's "
                         "importer does: default y; other formats z). Volumes: z, or -z for a scan whose head "
                         "lies at -z (turned 180 degrees about x)")
     r.add_argument("--threshold", type=float, help="object = voxels >= threshold (with --volume)")
-    r.add_argument("--preset", help="texture preset: " + ", ".join(_preset_names()))
+    r.add_argument("--preset", help="texture preset: " + ", ".join(presets.names()))
+    r.add_argument("--param", action="append", default=[], metavar="OP.NAME=VALUE",
+                   help="override a preset parameter, repeatable: " + ", ".join(presets.shared()))
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
     r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
@@ -51,10 +56,9 @@ def _parser():
                    help="adaptive pixels: interpolate pixels whose marched neighbours differ by at most this "
                         "(RGBA, 0-1; 0.02 suits 1080p frames), march the rest")
     r.add_argument("--clip", metavar="SURFACE",
-                   help="the texture applies on one side only: " + ", ".join(
-                       f"{k}:{','.join(s.params)}" for k, s in CLIP_SHAPES.items() if s.distance is not None)
-                   + " (plane: where n.p + offset >= 0; sphere, box: inside)")
-    r.add_argument("--clip-mesh", metavar="FILE", help="the texture applies inside this mesh (OBJ, OFF, STL, PLY)")
+                   help="the texture applies on one side only: " + ", ".join(clip_syntax())
+                   + " (plane: where n.p + offset >= 0; the others: inside)")
+    r.add_argument("--clip-mesh", metavar="FILE", help="the same as --clip mesh:FILE")
     r.add_argument("--invert-clip", action="store_true", help="apply the texture on the other side instead")
     r.add_argument("--other-preset", metavar="NAME",
                    help="texture on the other side of the clip surface (default: the bare soft object)")
@@ -63,17 +67,58 @@ def _parser():
     r.add_argument("--frames", type=int, nargs=2, metavar=("START", "END"),
                    help="render frames START..END to OUT_0001.png, ... (numbered by frame)")
     r.add_argument("--animate", action="append", default=[], metavar="PARAM=FROM:TO",
-                   help="animate a number linearly over --frames, e.g. frequency=1:4 (a preset parameter), "
-                        "r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as camera.position.0=4:6; "
-                        "repeatable")
-    r.add_argument("--out", required=True, help="output PNG (written to a temporary name, then renamed)")
+                   help="animate a number linearly over --frames, e.g. warp.frequency=1:4 (a preset parameter, "
+                        "as --param names it), r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as "
+                        "camera.position.0=4:6; repeatable")
+    r.add_argument("--out", required=True, help="output image: " + ", ".join(extensions("image", core_only=True))
+                   + " (written to a temporary name, then renamed)")
     return p
 
 
 _TOP_LEVEL = ("r_inner", "r_outer", "seed")
 
 
-def _track(text, start, end):
+def _op_param(name, where):
+    """(op, key, Param) for "op.key", a parameter presets share; None for other names."""
+    op, dot, key = name.partition(".")
+    if not dot or op not in OPS:
+        return None
+    if key not in OPS[op].shared:
+        raise ValueError(f"{where}: {op} shares {', '.join(OPS[op].shared) or 'no parameter'}, not {key!r}")
+    return op, key, OPS[op].params[key]
+
+
+def _texture_group(scene, op, where):
+    """The preset texture's override object for ``op`` (made if missing)."""
+    tex = scene.setdefault("texture", copy.deepcopy(DEFAULT["texture"]))
+    if "preset" not in tex:
+        raise ValueError(f"{where} overrides a preset's parameters; this scene's texture is a chain")
+    group = tex.setdefault(op, {})
+    if not isinstance(group, dict):
+        raise ValueError(f"{where}: texture.{op} must be an object of parameters, got {group!r}")
+    return group
+
+
+def _set_param(scene, text):
+    """--param OP.NAME=VALUE (or opacity=VALUE) into the scene's preset texture."""
+    name, eq, value = text.partition("=")
+    found = _op_param(name, "--param")
+    if not eq or (found is None and name != "opacity"):
+        raise ValueError(f"--param must look like OP.NAME=VALUE with one of {', '.join(presets.shared())}, "
+                         f"got {text!r}")
+    if found is None:
+        scene.setdefault("texture", copy.deepcopy(DEFAULT["texture"]))["opacity"] = float(value)
+        return
+    op, key, p = found
+    try:
+        v = value if p.kind == "choice" else {"true": True, "false": False}.get(value.lower(), value) \
+            if p.kind == "bool" else float(value)
+    except ValueError:
+        raise ValueError(f"--param {name}: {value!r} is not a number") from None
+    _texture_group(scene, op, "--param")[key] = v
+
+
+def _track(text, start, end, scene):
     """--animate PARAM=FROM:TO -> a linear animation track over [start, end]."""
     name, eq, rng = text.partition("=")
     lo, colon, hi = rng.partition(":")
@@ -83,7 +128,11 @@ def _track(text, start, end):
         a = b = None
     if not (name and eq and colon) or a is None:
         raise ValueError(f"--animate must look like PARAM=FROM:TO (e.g. frequency=1:4), got {text!r}")
-    if "." in name:
+    if _op_param(name, "--animate") is not None:
+        op, key, _ = _op_param(name, "--animate")
+        _texture_group(scene, op, "--animate")
+        path = f"texture.{op}.{key}"
+    elif "." in name:
         path = name
     elif name in _TOP_LEVEL:
         path = name
@@ -112,6 +161,8 @@ def _render(args):
                            **({"up": args.up} if args.up else {})}
     if args.preset:
         scene["texture"] = {"preset": args.preset}
+    for text in args.param:
+        _set_param(scene, text)
     if args.size:
         scene.setdefault("image", {}).update(width=args.size[0], height=args.size[1])
     if args.step is not None:
@@ -135,18 +186,17 @@ def _render(args):
         start, end = args.frames
         anim = scene.setdefault("animation", {})
         anim["frames"] = [start, end]
-        anim["tracks"] = list(anim.get("tracks", [])) + [_track(a, start, end) for a in args.animate]
-    if not args.out.lower().endswith(".png"):
-        raise ValueError(f"--out must name a .png file, got {args.out}")
+        anim["tracks"] = list(anim.get("tracks", [])) + [_track(a, start, end, scene) for a in args.animate]
+    write = FORMATS[format_of(args.out, "image", "--out", core_only=True)].write
     t = time.perf_counter()
     if not scene.get("animation"):
         img, info = render(scene)
-        write_png(args.out, img)
+        write(args.out, img)
         _report(args.out, img, info, t)
         return
     for frame, img, info in render_frames(scene, frames=frames(scene)):
         path = frame_path(args.out, frame)
-        write_png(path, img)
+        write(path, img)
         _report(path, img, info, t)
         t = time.perf_counter()
 

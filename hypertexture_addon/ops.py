@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from ..core.output.bake import prepare, slabs
+from ..core.output.formats import FORMATS, format_of
 from ..core.render.frame import later
 from ..core.scene import Cancelled, frame_path, render
 from . import bridge, output
@@ -217,8 +218,8 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
         ht = context.scene.hypertexture
         scene = bridge.scene_dict(context, ht)
         path = output.output_path(ht.output_path, "Output file") if ht.output_path else None
-        if path and not path.lower().endswith((".png", ".exr")):
-            raise ValueError(f"Output file '{ht.output_path}' must end in .png or .exr")
+        if path:
+            format_of(path, "image", f"Output file '{ht.output_path}'")
         if path:
             output.make_folder(path, "Output file", self._made)
         name = ht.image_name or "Hypertexture"
@@ -254,8 +255,7 @@ class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
         ht = context.scene.hypertexture
         scene = bridge.scene_dict(context, ht)
         path = output.output_path(ht.vdb_path, "VDB file")
-        if not path.lower().endswith(".vdb"):
-            raise ValueError(f"VDB file '{ht.vdb_path}' must end in .vdb")
+        format_of(path, "volume", f"VDB file '{ht.vdb_path}'")
         output.make_folder(path, "VDB file", self._made)
         output.openvdb()  # fail now, not after the work, if this Blender has none
 
@@ -287,7 +287,8 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         volumes = ht.animation_output == "VOLUMES"
         if volumes:
             base = output.output_path(ht.vdb_path, "VDB file")
-            base = base if base.lower().endswith(".vdb") else base + ".vdb"
+            vdb = FORMATS["vdb"].extensions[0]
+            base = base if base.lower().endswith(vdb) else base + vdb
             paths = [frame_path(base, f) for f in frames]
             output.make_folder(paths[0], "VDB file", self._made)
         else:

@@ -10,6 +10,7 @@ import tempfile
 import bpy
 import numpy as np
 
+from ..core.output.formats import format_of
 from ..core.output.png import write_png
 from ..core.output.vdb import write as vdb_write
 
@@ -89,7 +90,7 @@ def image_datablock(name, rgba):
 
 def write_image(path, rgba):
     """PNG through core (the same bytes as the command line), EXR through Blender."""
-    if path.lower().endswith(".exr"):
+    if format_of(path, "image", "An image file") == "exr":
         tmp = temp_path(path)
         img = bpy.data.images.new(".hypertexture_exr", rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
         holder = bpy.data.scenes.new(".hypertexture_exr")

@@ -12,7 +12,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
 from ..core.texture import presets as _presets
 from ..core.texture.operations import OPS
 from ..core.scene import DEFAULT
-from ..core.field.build import FIELD_RESOLUTION
+from ..core.field.sources import FIELD_RESOLUTION
 from ..core.render.pixels import ADAPTIVE_PARAMS
 from ..core.description.schema import BAKE_PARAMS
 from ..core.texture.chain import TEXTURE_PARAMS

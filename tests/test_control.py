@@ -273,7 +273,7 @@ def test_cli_clip_blend_and_frames(tmp_path):
 
 @pytest.mark.parametrize("args, match", [
     (["--clip", "plane:0,0,1"], "needs 4 comma-separated"),
-    (["--clip", "cone:1,2"], "plane:, sphere: or box:"),
+    (["--clip", "cone:1,2"], "--clip must be one of plane:NORMAL"),
     (["--blend", "0.1"], "need a --clip"),
     (["--frames", "1", "2", "--animate", "frequency"], "PARAM=FROM:TO"),
     (["--animate", "frequency=1:2"], "needs --frames"),
@@ -316,3 +316,46 @@ def test_cli_clip_mesh_applies_the_texture_inside_it(tmp_path):
     bare, _ = render({**size, "texture": {"chain": []}})
     for other in (fire, bare):  # neither side alone
         assert np.abs(clipped - to_uint8(other).astype(int)).max() > 40
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--param", "warp.frequncy=3"], "warp shares frequency, amplitude, octaves, not 'frequncy'"),
+    (["--param", "speed=3"], "OP.NAME=VALUE"),
+    (["--param", "warp.frequency=fast"], "is not a number"),
+    (["--clip", "field:"], "needs a file after the colon"),
+    (["--clip", "field:" + "/no/such/clip.nrrd"], "does not exist"),
+])
+def test_cli_params_and_file_clips_are_checked(args, match, tmp_path, capsys):
+    assert main(["render", "--size", "8", "8", *args, "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err, err
+
+
+def test_cli_param_is_the_preset_override_by_operation(tmp_path):
+    """--param warp.frequency=V renders as the scene {"preset": P, "warp": {"frequency": V}},
+    and as the shorthand {"preset": P, "frequency": V} (warp is the only operation sharing it)."""
+    from core.output.png import read_png
+    out = tmp_path / "p.png"
+    assert main(["render", "--size", "24", "24", "--preset", "noise", "--param", "warp.frequency=5",
+                 "--param", "opacity=3", "--out", str(out)]) == 0
+    scene = {"image": {"width": 24, "height": 24}}
+    a = render({**scene, "texture": {"preset": "noise", "warp": {"frequency": 5.0}, "opacity": 3.0}})[0]
+    b = render({**scene, "texture": {"preset": "noise", "frequency": 5.0, "opacity": 3.0}})[0]
+    c = render({**scene, "texture": {"preset": "noise"}})[0]
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert np.abs(read_png(out)[..., :3] / 255.0 - a[..., :3]).max() <= 1 / 255 + 1e-6
+
+
+def test_cli_field_clip_is_the_scene_field_clip(tmp_path):
+    """The field clip, reachable from the command line as --clip field:FILE."""
+    xs = np.linspace(-5, 5, 21)
+    zz = np.meshgrid(xs, xs, xs, indexing="ij")[0]
+    path = tmp_path / "z.nrrd"
+    write_nrrd(path, Grid(zz.astype(np.float32), (0.5, 0.5, 0.5), (-5, -5, -5)))
+    out = tmp_path / "c.png"
+    assert main(["render", "--size", "24", "24", "--preset", "melt", "--clip", f"field:{path}", "--blend", "0.2",
+                 "--out", str(out)]) == 0
+    want = render({"image": {"width": 24, "height": 24}, "texture": {"preset": "melt"},
+                   "layers": [{"texture": {"chain": []}, "clip": {"type": "field", "path": str(path), "invert": True},
+                               "blend": 0.2}]})[0]
+    assert np.array_equal(read_png(out), to_uint8(want))

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from conftest import raw_ball
 
-from core.field.build import feature_size, load_source
+from core.field.sources import feature_size, load_source
 from bench.look_measures import measure, object_camera
 from core.scene import FieldCache, render
 from core.field.shapes import box_mesh, icosphere

@@ -14,8 +14,10 @@ signed distance s(p) in world units, positive on the side where its texture appl
                                                              ``python -m core field`` writes)
 
 ``"invert": true`` swaps the sides. A mesh clip may be open (a hairline drawn as a sheet):
-its side comes from the generalized winding number (see ``core.mesh``). The command line's
-``--clip TYPE:N,N,...`` takes the analytic shapes' numbers in their declared order.
+its side comes from the generalized winding number (see ``core.field.mesh``). Each shape is
+registered once in ``CLIP_SHAPES`` with how a scene editor's object becomes it
+(``from_object``, the Blender add-on's adapter); the command line's ``--clip TYPE:N,N,...``
+takes an analytic shape's numbers in their declared order, ``--clip TYPE:FILE`` a file.
 
 Blending (4.2): a layer's weight is w = S((s + width/2) / width), S the quintic
 smootherstep 6t^5 - 15t^4 + 10t^3 clamped to [0, 1]: exactly 0 and 1 beyond -+width/2,
@@ -34,21 +36,60 @@ import numpy as np
 from ..field import io
 from ..field.cache import fingerprint
 from ..field.mesh.distance import mesh_distance_field
-from ..plugin import Param, check
+from ..plugin import Param, Registry, check
 
 BARE = {"chain": []}  # the soft object itself, untextured
 
 
 @dataclass(frozen=True)
 class ClipShape:
-    """``params``: declared parameters; ``distance(surface, points)`` for analytic shapes,
-    or ``grid(surface, grid, band, need, cache, what)`` -> a signed distance Grid (negative
-    inside) over ``grid``, exact within ``band`` of the surface, refused if it does not cover
-    the box ``need``; ``check(surface)``: further conditions on checked values."""
+    """A clip shape. ``params``: its declared parameters; ``distance(surface, points)`` for
+    an analytic shape, or ``grid(surface, grid, band, need, cache, what)`` -> a signed
+    distance Grid (negative inside) over ``grid``, exact within ``band`` of the surface,
+    refused if it does not cover the box ``need``; ``check(surface)``: further conditions
+    on checked values.
+
+    ``from_object(obj, own)`` is how a scene editor's object becomes this shape (the
+    Blender add-on's adapter, in plain data): ``obj`` a ``ClipObject`` (None when
+    ``needs_object`` is False), ``own`` the values of the parameters named in ``user``,
+    which the user sets beside the object (the add-on shows them as properties); it
+    returns the surface's parameters. ``label`` and ``doc`` name it in menus and help.
+    """
     params: dict
+    from_object: object = None
     distance: object = None
     grid: object = None
     check: object = None
+    user: tuple = ()
+    needs_object: bool = True
+    label: str = ""
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class ClipObject:
+    """What a scene editor tells a clip shape about an object, as plain data: its ``name``
+    and ``type`` (Blender's: "MESH", "EMPTY", ...), world ``matrix`` (4 x 4), world-space
+    ``dimensions`` of its bounding box, ``bound_box`` (8 local corners), an empty's display
+    size ``empty_size``, and ``mesh()`` -> its world-space (vertices, triangles)."""
+    name: str
+    type: str
+    matrix: np.ndarray
+    dimensions: tuple = (0.0, 0.0, 0.0)
+    bound_box: np.ndarray = None
+    empty_size: float = 1.0
+    mesh: object = None
+
+
+def _complete(name, shape):
+    if (shape.distance is None) == (shape.grid is None):
+        raise ValueError(f"clip shape {name!r} needs exactly one of distance (analytic) and grid")
+    if not callable(shape.from_object):
+        raise ValueError(f"clip shape {name!r} has no from_object adapter: say how a scene object "
+                         f"(or, with needs_object=False, its own parameters alone) becomes this shape")
+    for key in shape.user:
+        if key not in shape.params:
+            raise ValueError(f"clip shape {name!r}: user parameter {key!r} is not declared")
 
 
 def _plane(surface, p):
@@ -91,23 +132,83 @@ def _field_grid(surface, grid, band, need, cache, what):
     return clip
 
 
-CLIP_SHAPES = {
-    "plane": ClipShape({"normal": Param(kind="vec3"), "offset": Param(0.0)}, _plane,
-                       check=lambda s: _refuse(not np.linalg.norm(s["normal"]) > 0,
-                                               "clip plane: 'normal' must not be zero")),
-    "sphere": ClipShape({"center": Param(kind="vec3"), "radius": Param()}, _sphere,
-                        check=lambda s: _refuse(not s["radius"] > 0,
-                                                f"clip sphere: 'radius' must be > 0, got {s['radius']}")),
-    "box": ClipShape({"min": Param(kind="vec3"), "max": Param(kind="vec3")}, _box,
-                     check=lambda s: _refuse(np.any(np.asarray(s["max"]) < np.asarray(s["min"])),
-                                             f"clip box: 'min' must not exceed 'max' on any axis, "
-                                             f"got {s['min']}, {s['max']}")),
-    "mesh": ClipShape({}, grid=_mesh_grid,
-                      check=lambda s: _refuse(not s.get("path") and s.get("vertices") is None,
-                                              "clip mesh needs a 'path' (OBJ, OFF, STL, PLY) or 'vertices' and 'faces'")),
-    "field": ClipShape({"path": Param(kind="data", doc="a signed distance volume (.nrrd/.nhdr)")}, grid=_field_grid),
-}
-CLIP_TYPES = tuple(CLIP_SHAPES)
+# ---- how a scene object becomes each shape (the add-on's adapters) ------------------------
+
+def _object_plane(obj, own):
+    """The object's local XY plane; its +Z side is the texture's. Normals map by the
+    inverse transpose, so scaled planes keep their orientation."""
+    m = np.asarray(obj.matrix, dtype=np.float64)
+    try:
+        n = np.linalg.inv(m[:3, :3]).T @ np.array([0.0, 0.0, 1.0])
+    except np.linalg.LinAlgError:
+        n = np.zeros(3)
+    if not np.linalg.norm(n) > 0:
+        raise ValueError(f"Clip object '{obj.name}' is scaled flat: its plane has no normal")
+    n /= np.linalg.norm(n)
+    return {"normal": n.tolist(), "offset": float(-n @ m[:3, 3])}
+
+
+def _object_sphere(obj, own):
+    m = np.asarray(obj.matrix, dtype=np.float64)
+    if obj.type == "EMPTY":
+        r = obj.empty_size * float(np.linalg.norm(m[:3, :3], axis=0).max())
+    else:
+        r = max(obj.dimensions) / 2
+    if not r > 0:
+        raise ValueError(f"Clip object '{obj.name}' has no size for a sphere")
+    return {"center": m[:3, 3].tolist(), "radius": float(r)}
+
+
+def _object_box(obj, own):
+    m = np.asarray(obj.matrix, dtype=np.float64)
+    if obj.type == "EMPTY":
+        s = obj.empty_size
+        corners = np.array([(x, y, z) for x in (-s, s) for y in (-s, s) for z in (-s, s)], dtype=np.float64)
+    else:
+        corners = np.asarray(obj.bound_box, dtype=np.float64)
+    w = corners @ m[:3, :3].T + m[:3, 3]
+    return {"min": w.min(axis=0).tolist(), "max": w.max(axis=0).tolist()}
+
+
+def _object_mesh(obj, own):
+    if obj.type != "MESH":
+        raise ValueError(f"Clip object '{obj.name}' is a {obj.type.lower()}: a Mesh clip needs a mesh object")
+    v, f = obj.mesh()
+    if len(f) == 0:
+        raise ValueError(f"Clip object '{obj.name}' has no faces")
+    return {"vertices": v, "faces": f}
+
+
+def _own_path(obj, own):
+    if not own.get("path"):
+        raise ValueError("Field clip: set the distance volume's file (.nrrd/.nhdr, as python -m core field writes)")
+    return {"path": own["path"]}
+
+
+CLIP_SHAPES = Registry("clip shape", complete=_complete)
+CLIP_SHAPES.register("plane", ClipShape(
+    {"normal": Param(kind="vec3"), "offset": Param(0.0)}, _object_plane, _plane,
+    check=lambda s: _refuse(not np.linalg.norm(s["normal"]) > 0, "clip plane: 'normal' must not be zero"),
+    label="Plane", doc="the object's local XY plane; the texture applies on its +Z side (n.p + offset >= 0)"))
+CLIP_SHAPES.register("sphere", ClipShape(
+    {"center": Param(kind="vec3"), "radius": Param()}, _object_sphere, _sphere,
+    check=lambda s: _refuse(not s["radius"] > 0, f"clip sphere: 'radius' must be > 0, got {s['radius']}"),
+    label="Sphere", doc="a sphere at the object (radius: half its largest dimension, or an empty's size); inside"))
+CLIP_SHAPES.register("box", ClipShape(
+    {"min": Param(kind="vec3"), "max": Param(kind="vec3")}, _object_box, _box,
+    check=lambda s: _refuse(np.any(np.asarray(s["max"]) < np.asarray(s["min"])),
+                            f"clip box: 'min' must not exceed 'max' on any axis, got {s['min']}, {s['max']}"),
+    label="Box", doc="the object's world-space bounding box; inside"))
+CLIP_SHAPES.register("mesh", ClipShape(
+    {"path": Param(None, kind="path", doc="a mesh file (OBJ, OFF, STL, PLY)")}, _object_mesh, grid=_mesh_grid,
+    check=lambda s: _refuse(not s.get("path") and s.get("vertices") is None,
+                            "clip mesh needs a 'path' (OBJ, OFF, STL, PLY) or 'vertices' and 'faces'"),
+    label="Mesh", doc="the mesh itself (may be open: sided by its winding number); inside"))
+CLIP_SHAPES.register("field", ClipShape(
+    {"path": Param(kind="path", label="Distance Volume", doc="a signed distance volume (.nrrd/.nhdr), negative "
+                                                             "inside, as python -m core field writes")},
+    _own_path, grid=_field_grid, user=("path",), needs_object=False,
+    label="Distance Volume", doc="a signed distance volume file; inside (negative values)"))
 
 
 def validate_clip(surface):
@@ -116,7 +217,7 @@ def validate_clip(surface):
         raise ValueError(f"a clip surface must be a dict with a 'type', got {type(surface).__name__}")
     kind = surface.get("type")
     if kind not in CLIP_SHAPES:
-        raise ValueError(f"clip type must be one of {CLIP_TYPES}, got {kind!r}")
+        raise ValueError(f"clip type must be one of {', '.join(CLIP_SHAPES)}, got {kind!r}")
     shape = CLIP_SHAPES[kind]
     out = check(shape.params, surface, f"clip {kind}")
     if shape.check is not None:
@@ -124,22 +225,46 @@ def validate_clip(surface):
     return out
 
 
+def _numbers(shape):
+    """The sizes of an analytic shape's numbers on the command line, in declared order."""
+    return [3 if p.kind == "vec3" else 1 for p in shape.params.values()]
+
+
+def _path_param(shape):
+    paths = [k for k, p in shape.params.items() if p.kind == "path"]
+    return paths[0] if len(paths) == 1 else None
+
+
+def clip_syntax():
+    """The command line's --clip forms, one per registered shape: ``TYPE:N,N,...`` for
+    analytic shapes (their numbers in declared order), ``TYPE:FILE`` for one read from a file."""
+    forms = []
+    for name, shape in CLIP_SHAPES.items():
+        if shape.distance is not None:
+            forms.append(f"{name}:{','.join(k.upper() + ('(3)' if p.kind == 'vec3' else '') for k, p in shape.params.items())}")
+        elif _path_param(shape):
+            forms.append(f"{name}:FILE")
+    return forms
+
+
 def parse_clip(text):
-    """``TYPE:N,N,...`` (the command line's --clip) -> a clip dict, numbers in declared order."""
-    kind, _, nums = text.partition(":")
-    analytic = [k for k, s in CLIP_SHAPES.items() if s.distance is not None]
-    if kind not in analytic:
-        names = [k + ":" for k in analytic]
-        raise ValueError(f"--clip must start with {', '.join(names[:-1])} or {names[-1]} got {text!r}")
-    params = CLIP_SHAPES[kind].params
-    sizes = [3 if p.kind == "vec3" else 1 for p in params.values()]
+    """``TYPE:N,N,...`` or ``TYPE:FILE`` (the command line's --clip) -> a clip dict."""
+    kind, _, rest = text.partition(":")
+    if kind not in CLIP_SHAPES or not (CLIP_SHAPES[kind].distance is not None or _path_param(CLIP_SHAPES[kind])):
+        raise ValueError(f"--clip must be one of {', '.join(clip_syntax())}; got {text!r}")
+    shape = CLIP_SHAPES[kind]
+    if shape.distance is None:
+        if not rest:
+            raise ValueError(f"--clip {kind}: needs a file after the colon, got {text!r}")
+        return {"type": kind, _path_param(shape): rest}
+    params, sizes = shape.params, _numbers(shape)
     try:
-        v = [float(x) for x in nums.split(",")]
+        v = [float(x) for x in rest.split(",")]
     except ValueError:
         v = []
     if len(v) != sum(sizes):
         raise ValueError(f"--clip {kind}: needs {sum(sizes)} comma-separated numbers "
-                         f"({', '.join(params)}), got {nums!r}")
+                         f"({', '.join(params)}), got {rest!r}")
     out, i = {"type": kind}, 0
     for key, n in zip(params, sizes):
         out[key] = v[i:i + n] if n == 3 else v[i]

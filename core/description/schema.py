@@ -14,7 +14,7 @@ from . import animation
 
 from ..texture import presets
 from .control import BARE, validate_clip
-from ..field.build import FIELD_RESOLUTION, check_source
+from ..field.sources import FIELD_RESOLUTION, check_source
 from ..plugin import Param, check
 from ..render.pixels import check_adaptive
 from ..texture.chain import validate_texture

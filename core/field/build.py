@@ -1,9 +1,8 @@
-"""Sources and their distance fields: what a scene's object is, and the field it needs.
+"""The distance field a scene needs: only where its textures can reach (r_outer plus the
+largest displacement), exact where the soft object reads it, cached (``core.field.cache``).
 
-A source type is declared once in ``SOURCES``: how to check its dict and how to load it
-into a mesh (vertices, faces) or a volume (a ``Grid``). ``build_field`` then computes the
-signed distance field only where the textures can reach (r_outer plus the largest
-displacement), exact where the soft object reads it, and caches it (``core.cache``).
+``reach`` finds what the world-scaled textures need of the field, ``build_field`` builds it
+for a validated scene's source (``core.field.sources``).
 """
 from __future__ import annotations
 
@@ -11,135 +10,13 @@ from dataclasses import dataclass, field as _dc_field
 
 import numpy as np
 
-from . import io, shapes
+from ..texture.chain import displacement_bound, displacement_box, exact_reach, surface_reach, to_world
+from ..texture.soft import check_radii
 from .cache import FieldCache, fingerprint
-from .distance import distance_field, segment
+from .distance import distance_field
 from .grid import Grid, resample
 from .mesh.distance import mesh_distance_field
-from ..texture.soft import check_radii
-from ..texture.chain import displacement_bound, displacement_box, exact_reach, surface_reach, to_world
-from .mesh.triangles import check_mesh
-
-SHAPES = {"dodecahedron": shapes.dodecahedron, "icosphere": lambda: shapes.icosphere(3), "box": shapes.box_mesh}
-
-
-@dataclass(frozen=True)
-class SourceType:
-    """``check(src)`` raises on a bad source dict; ``load(src)`` -> ("mesh", (V, F)) or ("volume", Grid)."""
-    check: object
-    load: object
-
-
-def _check_shape(src):
-    if src.get("name", "dodecahedron") not in SHAPES:
-        raise ValueError(f"source.name must be one of {sorted(SHAPES)}, got {src.get('name')!r}")
-
-
-def _check_mesh(src):
-    if not src.get("path") and src.get("vertices") is None:
-        raise ValueError("a mesh source needs a 'path' or 'vertices' and 'faces'")
-    if src.get("up") is not None and src["up"] not in io.UP_AXES:
-        raise ValueError(f"source.up must be one of {io.UP_AXES} (the file's up axis), got {src['up']!r}")
-
-
-VOLUME_UP = ("z", "-z")
-FIELD_RESOLUTION = 96  # a mesh field's voxels along the longest side, unless the scene says
-
-
-def _check_volume(src):
-    if not src.get("path"):
-        raise ValueError("source.path is required for a volume source")
-    if src.get("threshold") is None:
-        raise ValueError("source.threshold is required for a volume source")
-    if src.get("up", "z") not in VOLUME_UP:
-        raise ValueError(f"source.up must be one of {VOLUME_UP} for a volume (the scan's up axis), got {src['up']!r}")
-
-
-def _load_volume(src):
-    g = io.read_volume(src["path"], **(src.get("raw") or {}))
-    values, spacing = g.values, (1.0, 1.0, 1.0) if src.get("isotropic") else g.spacing
-    if src.get("up", "z") == "-z":  # a scan whose head is at -z: turned 180 degrees about x (no mirror)
-        values = values[::-1, ::-1]
-    return "volume", Grid(values, spacing, g.origin)
-
-
-SOURCES = {
-    "shape": SourceType(_check_shape, lambda src: ("mesh", SHAPES[src.get("name", "dodecahedron")]())),
-    "mesh": SourceType(_check_mesh, lambda src: ("mesh", io.mesh_arrays(src, "source"))),
-    "volume": SourceType(_check_volume, _load_volume),
-}
-
-
-def check_source(src):
-    if not isinstance(src, dict) or src.get("type") not in SOURCES:
-        got = src.get("type") if isinstance(src, dict) else src
-        raise ValueError(f"source.type must be one of {', '.join(map(repr, SOURCES))}, got {got!r}")
-    SOURCES[src["type"]].check(src)
-
-
-def feature_size(volume, area):
-    """The object's own length for textures: U = sqrt(t e), at least e / 5.
-
-    t = 6 V / A is its thickness: the diameter of a ball with the object's volume-to-surface
-    ratio (a ball's diameter, a cube's side, 1.5 times a long rod's diameter, 3 times a
-    plate's thickness). e = sqrt(A / pi) is its extent: the diameter of a sphere of the same
-    area. For a ball both are the diameter. Thin objects (a chess king, a skull's bone) get
-    texture finer than a ball of their size, but not as fine as their wall thickness alone,
-    which on a CT shell would fall below the scan's voxels. Sheets and open meshes enclose
-    little or no volume: there the floor e / 5 takes over.
-    """
-    if not area > 0:
-        return 0.0
-    extent = float(np.sqrt(area / np.pi))
-    return max(float(np.sqrt(6.0 * volume / area * extent)), 0.2 * extent)
-
-
-def _mesh_feature_size(v, f):
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    volume = abs(float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum())) / 6.0  # divergence theorem
-    area = float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()) / 2.0
-    return feature_size(volume, area)
-
-
-def _volume_feature_size(mask, spacing):
-    """Object voxels' volume, and their boundary faces' area divided by 3/2 (the mean of
-    |nx| + |ny| + |nz| over directions: a staircase overstates a smooth surface by that)."""
-    h = [float(x) for x in spacing]
-    faces = [np.count_nonzero(np.diff(np.pad(mask, [(1, 1) if i == ax else (0, 0) for i in range(3)]).astype(np.int8),
-                                      axis=ax)) for ax in range(3)]
-    area = (faces[0] * h[1] * h[2] + faces[1] * h[0] * h[2] + faces[2] * h[0] * h[1]) / 1.5
-    return feature_size(np.count_nonzero(mask) * h[0] * h[1] * h[2], area)
-
-
-def load_source(src):
-    """(kind, payload, lo, hi, feature): ('mesh', (V, F)) or ('volume', Grid), the object's
-    box, and its ``feature_size``."""
-    kind, data = SOURCES[src["type"]].load(src)
-    if kind == "mesh":
-        v, f = check_mesh(*data)
-        return kind, data, v.min(axis=0), v.max(axis=0), _mesh_feature_size(v, f)
-    mask = segment(data.values, src["threshold"])
-    idx = np.argwhere(mask)
-    if idx.size == 0:
-        raise ValueError("source.threshold leaves no object voxels in the volume")
-    lo, hi = data.index_to_world(idx.min(axis=0)), data.index_to_world(idx.max(axis=0))
-    return kind, data, np.minimum(lo, hi), np.maximum(lo, hi), _volume_feature_size(mask, data.spacing)
-
-
-def texture_unit(s, loaded):
-    """The world length of one texture unit: the object's feature size (the default), its
-    largest side (``"unit": "size"``), or a length given in world units (``"unit": 0.5``)."""
-    _, _, lo, hi, feature = loaded
-    mode = s.get("unit", "feature")
-    if mode == "feature":
-        return feature if feature > 0 else float((hi - lo).max())
-    if mode == "size":
-        return float((hi - lo).max())
-    return float(mode)
-
-
-def cached_source(src, cache):
-    return cache.get(("source", fingerprint(src)), lambda: load_source(src))
+from .sources import FIELD_RESOLUTION, cached_source, texture_unit
 
 
 @dataclass

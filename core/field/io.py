@@ -205,10 +205,20 @@ def write_nrrd(path, grid, encoding="gzip"):
     atomic_write(path, ("\n".join(head) + "\n\n").encode("ascii") + data)
 
 
+NRRD_EXTENSIONS = (".nrrd", ".nhdr")
+NRRD = "NRRD (" + "/".join(NRRD_EXTENSIONS) + ")"
+RAW_DTYPES = ("uint8", "int8", "uint16", "int16", "float32")  # raw volumes a user interface offers
+
+
+def is_nrrd(path):
+    return str(path).lower().endswith(NRRD_EXTENSIONS)
+
+
 def read_volume(path, **raw_options):
     """Read an NRRD (.nrrd/.nhdr) file, or a raw file when ``raw_options`` give its shape."""
-    low = str(path).lower()
-    if low.endswith((".nrrd", ".nhdr")):
+    if not os.path.exists(path):
+        raise ValueError(f"volume file {path} does not exist")
+    if is_nrrd(path):
         return read_nrrd(path)
     if "shape" not in raw_options:
         raise ValueError(f"{path}: a raw volume needs shape=(z, y, x) (and dtype, byte_order, spacing)")
@@ -274,6 +284,8 @@ def _read_stl(path):
 
 
 UP_AXES = ("y", "z")
+MESH_READERS = {".obj": _read_obj, ".off": _read_off, ".stl": _read_stl}  # other formats: trimesh
+MESH_FORMATS = ", ".join(e[1:].upper() for e in MESH_READERS) + ", PLY"  # PLY and the rest via trimesh
 
 
 def y_up_to_z_up(v):
@@ -293,18 +305,15 @@ def read_mesh(path, up=None):
     up = (up or ("y" if low.endswith(".obj") else "z")).lower()
     if up not in UP_AXES:
         raise ValueError(f"up must be one of {UP_AXES} (the file's up axis), got {up!r}")
-    if low.endswith(".obj"):
-        v, f = _read_obj(path)
-    elif low.endswith(".off"):
-        v, f = _read_off(path)
-    elif low.endswith(".stl"):
-        v, f = _read_stl(path)
+    reader = MESH_READERS.get(os.path.splitext(low)[1])
+    if reader is not None:
+        v, f = reader(path)
     else:
         try:
             import trimesh  # optional: only for formats without a reader here
         except ImportError:
             raise ValueError(f"{path}: reading this format needs the 'trimesh' package "
-                             "(pip install trimesh); OBJ, OFF and STL need nothing") from None
+                             f"(pip install trimesh); {', '.join(e[1:].upper() for e in MESH_READERS)} need nothing") from None
         m = trimesh.load(path, force="mesh", process=False)
         v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
     if up == "y" and len(v):
@@ -319,5 +328,5 @@ def mesh_arrays(spec, what):
     if spec.get("path"):
         return read_mesh(spec["path"], spec.get("up"))
     if spec.get("vertices") is None or spec.get("faces") is None:
-        raise ValueError(f"{what}: a mesh needs a 'path' (OBJ, OFF, STL, PLY) or 'vertices' and 'faces'")
+        raise ValueError(f"{what}: a mesh needs a 'path' ({MESH_FORMATS}) or 'vertices' and 'faces'")
     return np.asarray(spec["vertices"], dtype=np.float64), np.asarray(spec["faces"])

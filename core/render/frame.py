@@ -13,7 +13,8 @@ import numpy as np
 
 from ..description import animation, control
 from ..field.cache import FieldCache, fingerprint
-from ..field.build import Field, build_field, cached_source, combine_needs, radii, reach, texture_unit, world_textures
+from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
+from ..field.sources import cached_source, texture_unit
 from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
 from .march import auto_camera, camera_rays, march, pixel_size, ray_box
 from ..texture.noise import pixel_jitter

@@ -22,7 +22,7 @@ from ..chain import TEXTURE_PARAMS, validate_texture
 from ..operations import OPS
 
 _DIR = Path(__file__).resolve().parent
-OWN = ("opacity", "seed")  # overrides that are not an operation's
+OWN = ("opacity",)  # the texture's own overrides; "seed" is accepted too, and belongs to the scene
 
 
 def _complete(name, tex):
@@ -51,7 +51,7 @@ def names():
 
 def shared():
     """Every override a preset can take: "op.param" for each operation's shared
-    parameters, then the texture's own."""
+    parameters, then the texture's own ("opacity")."""
     return [f"{name}.{key}" for name, op in OPS.items() for key in op.shared] + list(OWN)
 
 
