@@ -7,13 +7,17 @@ import math
 
 import bpy
 import numpy as np
-from mathutils import Vector
 
-from ..core.texture import presets as _presets
-from ..core.field.mesh.distance import combine
+from ..core.description.control import CLIP_SHAPES, ClipObject
 from ..core.description.schema import BAKE_PARAMS
+from ..core.field import io
+from ..core.field.mesh.distance import combine
 from ..core.scene import DEFAULT, FieldCache, two_sided
+from ..core.texture import presets as _presets
+from ..core.texture.chain import TEXTURE_PARAMS
+from ..core.texture.operations import OPS
 from ..core.texture.soft import check_radii
+from .props import owner
 
 # Fields are keyed by what they depend on (mesh data in world space, voxel size, band), so
 # texture edits and animation frames reuse them across operator calls.
@@ -61,59 +65,82 @@ def _source(context, ht):
         if not ht.volume_path:
             raise ValueError("Volume source: set the volume file (NRRD, or raw with its shape)")
         src = {"type": "volume", "path": path, "threshold": float(ht.threshold), "up": ht.volume_up}
-        if not path.lower().endswith((".nrrd", ".nhdr")):
+        if not io.is_nrrd(path):
             if min(ht.raw_shape) < 1:
                 raise ValueError("A raw volume needs its shape (z, y, x): set Raw Shape, or use an NRRD file")
             src["raw"] = {"shape": list(ht.raw_shape), "dtype": ht.raw_dtype, "spacing": list(ht.raw_spacing)}
         return src
-    exclude = (ht.clip_object,) if ht.clip_object is not None else ()
+    uses = CLIP_SHAPES[ht.clip_shape].needs_object and ht.clip_object is not None
+    exclude = (ht.clip_object,) if uses else ()
     v, f = selected_meshes(context, exclude)
     return {"type": "mesh", "vertices": v, "faces": f}
 
 
+def _value(v, p):
+    """A property's value as the Param declares it (Blender hands over floats and strings)."""
+    if p.kind == "number":
+        return float(v)
+    if p.kind == "int":
+        return int(v)
+    if p.kind == "bool":
+        return bool(v)
+    return v
+
+
+def _differs(mine, theirs):
+    if isinstance(mine, float) and isinstance(theirs, (int, float)) and not isinstance(theirs, bool):
+        return not math.isclose(mine, float(theirs), rel_tol=1e-6, abs_tol=1e-9)
+    return mine != theirs
+
+
 def texture(name, ht):
-    """A preset with the overrides that differ from its own values."""
+    """A preset with the overrides that differ from its own values, keyed per operation."""
     tex = {"preset": name}
     for key, value in _presets.parameters(name).items():
-        mine = float(getattr(ht, key))
-        if not math.isclose(mine, value, rel_tol=1e-6, abs_tol=1e-9):
-            tex[key] = mine
+        op, dot, param = key.partition(".")
+        decl = OPS[op].params[param] if dot else TEXTURE_PARAMS[key]
+        mine = _value(getattr(*owner(ht, key)), decl)
+        if _differs(mine, value):
+            if dot:
+                tex.setdefault(op, {})[param] = mine
+            else:
+                tex[key] = mine
     return tex
 
 
-def clip_surface(obj, shape, context):
-    """A clip object as a core clip surface (world space)."""
-    m = obj.matrix_world
-    if shape == "PLANE":
-        # Normals map by the inverse transpose (so scaled planes keep their orientation).
-        n = np.array(m.to_3x3().inverted_safe().transposed() @ Vector((0.0, 0.0, 1.0)), dtype=np.float64)
-        if not np.linalg.norm(n) > 0:
-            raise ValueError(f"Clip object '{obj.name}' is scaled flat: its plane has no normal")
-        n /= np.linalg.norm(n)
-        p = np.array(m.translation, dtype=np.float64)
-        return {"type": "plane", "normal": n.tolist(), "offset": float(-n @ p)}
-    if shape == "SPHERE":
-        if obj.type == "EMPTY":
-            r = obj.empty_display_size * max(abs(s) for s in m.to_scale())
-        else:
-            r = max(obj.dimensions) / 2
-        if not r > 0:
-            raise ValueError(f"Clip object '{obj.name}' has no size for a sphere")
-        return {"type": "sphere", "center": list(m.translation), "radius": float(r)}
-    if shape == "BOX":
-        if obj.type == "EMPTY":
-            s = obj.empty_display_size
-            corners = [(x, y, z) for x in (-s, s) for y in (-s, s) for z in (-s, s)]
-        else:
-            corners = [tuple(c) for c in obj.bound_box]
-        w = np.array([list(m @ Vector(c)) for c in corners])
-        return {"type": "box", "min": w.min(axis=0).tolist(), "max": w.max(axis=0).tolist()}
-    if obj.type != "MESH":
-        raise ValueError(f"Clip object '{obj.name}' is a {obj.type.lower()}: a Mesh clip needs a mesh object")
-    v, f = mesh_arrays(obj, context.evaluated_depsgraph_get())
-    if len(f) == 0:
-        raise ValueError(f"Clip object '{obj.name}' has no faces")
-    return {"type": "mesh", "vertices": v, "faces": f}
+def clip_object(obj, context):
+    """A Blender object as the plain data clip shapes read (``core...control.ClipObject``)."""
+    return ClipObject(obj.name, obj.type, np.array(obj.matrix_world, dtype=np.float64),
+                      tuple(float(x) for x in obj.dimensions),
+                      np.array([tuple(c) for c in obj.bound_box], dtype=np.float64), float(obj.empty_display_size),
+                      lambda: mesh_arrays(obj, context.evaluated_depsgraph_get()))
+
+
+def _own(ht):
+    """The chosen clip shape's own parameters (those a user sets beside the object)."""
+    shape = CLIP_SHAPES[ht.clip_shape]
+    group = getattr(ht.clips, ht.clip_shape, None)
+    own = {}
+    for key in shape.user:
+        value = _value(getattr(group, key), shape.params[key])
+        own[key] = bpy.path.abspath(value) if shape.params[key].kind == "path" and value else value
+    return own
+
+
+def clip_active(ht):
+    """Whether the settings clip: a shape that takes an object has one, a shape that does
+    not has its own parameters set."""
+    shape = CLIP_SHAPES[ht.clip_shape]
+    if shape.needs_object:
+        return ht.clip_object is not None
+    return all(v not in ("", None) for v in _own(ht).values())
+
+
+def clip_surface(ht, context):
+    """The settings' clip as a core clip surface (world space), by the shape's adapter."""
+    shape = CLIP_SHAPES[ht.clip_shape]
+    obj = clip_object(ht.clip_object, context) if shape.needs_object else None
+    return {"type": ht.clip_shape, **shape.from_object(obj, _own(ht))}
 
 
 def camera_dict(cam_obj, width, height):
@@ -161,11 +188,10 @@ def scene_dict(context, ht=None):
         s["march"]["adaptive"] = {"tolerance": float(ht.adaptive_tolerance), "levels": int(ht.adaptive_levels)}
     if not ht.auto_radii:
         s["r_inner"], s["r_outer"] = check_radii(ht.r_inner, ht.r_outer)
-    if ht.clip_object is not None:
+    if clip_active(ht):
         # The panel's parameters belong to the main preset; the other side takes its preset as is.
         other = None if ht.other_preset == "NONE" else {"preset": ht.other_preset}
-        s["layers"] = two_sided(clip_surface(ht.clip_object, ht.clip_shape, context), other,
-                                ht.blend, ht.clip_invert)
+        s["layers"] = two_sided(clip_surface(ht, context), other, ht.blend, ht.clip_invert)
     cam = context.scene.camera
     if ht.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
         s["camera"] = camera_dict(cam, ht.width, ht.height)

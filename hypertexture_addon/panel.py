@@ -1,18 +1,31 @@
 """The 3D View sidebar panel ("Hypertexture" tab) and the user presets menu.
 
 ``draw_settings`` lays the panel out on any layout-like object, so tests can record which
-properties it shows for every preset.
+properties it shows for every preset. Its texture rows, clip rows and the values a user
+preset saves come from core's registries, as the properties do (``props``).
 """
 import bpy
 from bl_operators.presets import AddPresetBase
 from bpy.types import Menu, Operator, Panel
 
+from ..core.description.control import CLIP_SHAPES
+from ..core.field import io
 from ..core.texture import presets as _presets
+from ..core.texture.operations import OPS
+from .bridge import clip_active
+from .props import owner
 
 PRESET_DIR = "hypertexture"
-# Saved with a user preset, in this order (the preset first: choosing it resets the rest).
-PRESET_VALUES = ["preset", "frequency", "amplitude", "octaves", "spacing", "length", "radius", "curl",
-                 "opacity", "seed", "texture_unit", "auto_radii", "r_inner", "r_outer", "other_preset", "blend", "step"]
+
+
+def preset_values():
+    """What a user preset saves, in this order (the preset first: choosing it resets the
+    rest): the texture, every operation's shared parameters, the clip's shape and its own
+    parameters, and the look's other settings."""
+    ops = [f"ops.{name}.{key}" for name, op in OPS.items() for key in op.shared]
+    clips = [f"clips.{name}.{key}" for name, shape in CLIP_SHAPES.items() for key in shape.user]
+    return (["preset", *ops, "opacity", "seed", "texture_unit", "auto_radii", "r_inner", "r_outer",
+             "clip_shape", *clips, "clip_invert", "other_preset", "blend", "step"])
 
 
 class HYPERTEXTURE_MT_presets(Menu):
@@ -28,8 +41,11 @@ class HYPERTEXTURE_OT_preset_add(AddPresetBase, Operator):
     bl_label = "Add Hypertexture Preset"
     preset_menu = "HYPERTEXTURE_MT_presets"
     preset_defines = ["ht = bpy.context.scene.hypertexture"]
-    preset_values = [f"ht.{k}" for k in PRESET_VALUES]
     preset_subdir = PRESET_DIR
+
+    @property
+    def preset_values(self):
+        return [f"ht.{k}" for k in preset_values()]
 
 
 def draw_settings(layout, ht):
@@ -41,7 +57,7 @@ def draw_settings(layout, ht):
         box.prop(ht, "volume_path")
         box.prop(ht, "threshold")
         box.prop(ht, "volume_up")
-        if ht.volume_path and not ht.volume_path.lower().endswith((".nrrd", ".nhdr")):
+        if ht.volume_path and not io.is_nrrd(ht.volume_path):
             box.prop(ht, "raw_shape")
             box.prop(ht, "raw_dtype")
             box.prop(ht, "raw_spacing")
@@ -64,14 +80,18 @@ def draw_settings(layout, ht):
     row.operator("hypertexture.preset_add", text="", icon="REMOVE").remove_active = True
     box.prop(ht, "preset")
     for key in _presets.parameters(ht.preset):
-        box.prop(ht, key)
+        box.prop(*owner(ht, key))
     box.prop(ht, "seed")
 
     box = layout.box()
     box.label(text="Clipping and Blending", icon="MOD_BOOLEAN")
-    box.prop(ht, "clip_object")
-    if ht.clip_object is not None:
-        box.prop(ht, "clip_shape")
+    box.prop(ht, "clip_shape")
+    shape = CLIP_SHAPES[ht.clip_shape]
+    if shape.needs_object:
+        box.prop(ht, "clip_object")
+    for key in shape.user:
+        box.prop(getattr(ht.clips, ht.clip_shape), key)
+    if clip_active(ht):
         box.prop(ht, "clip_invert")
         box.prop(ht, "blend")
         box.prop(ht, "other_preset")

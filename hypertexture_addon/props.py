@@ -1,73 +1,121 @@
-"""Settings: one PropertyGroup at ``bpy.types.Scene.hypertexture``.
+"""Settings: one PropertyGroup at ``bpy.types.Scene.hypertexture``, generated from core's registries.
 
 Every number is an ordinary animatable property, so Blender keyframes drive it; the
-animation operator reads the properties frame by frame (``bridge.scene_dict``). Texture
-parameters start at the chosen preset's values (``core.presets.parameters``) and are sent to
-core only where they differ from them, so an untouched preset renders exactly as core's.
+animation operator reads the properties frame by frame (``bridge.scene_dict``). What core's
+plugins declare is generated at registration (``build``), so an operation, clip shape or
+preset registered in core before the add-on registers appears with no other change:
+
+* the preset menus, from ``core.texture.presets``;
+* each texture operation's shared parameters at ``ops.<op>.<param>`` (``warp.frequency`` is
+  ``scene.hypertexture.ops.warp.frequency``), with the label, range and slider range its
+  ``Param`` declares; ``opacity`` from the texture's own declaration;
+* the clip shape menu from ``CLIP_SHAPES``, and each shape's user parameters at
+  ``clips.<shape>.<param>``.
+
+Texture parameters start at the default preset's values (else the first preset's that sets
+them, else the declaration's default) and are sent to core only where they differ from the
+chosen preset's, so an untouched preset renders exactly as core's.
 """
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
                        IntVectorProperty, PointerProperty, StringProperty)
 
-from ..core.texture import presets as _presets
-from ..core.texture.operations import OPS
-from ..core.scene import DEFAULT
-from ..core.field.sources import FIELD_RESOLUTION
+from ..core.description.control import CLIP_SHAPES
+from ..core.description.schema import BAKE_PARAMS, DEFAULT, FIELD_PARAMS, IMAGE_PARAMS
+from ..core.field import io
+from ..core.field.sources import SOURCES
+from ..core.output.formats import extensions
+from ..core.plugin import REQUIRED
 from ..core.render.pixels import ADAPTIVE_PARAMS
-from ..core.description.schema import BAKE_PARAMS
+from ..core.texture import presets as _presets
 from ..core.texture.chain import TEXTURE_PARAMS
+from ..core.texture.operations import OPS
 
-PRESET_ITEMS = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
-OTHER_ITEMS = [("NONE", "Bare Soft Object", "No texture on the other side: the soft object itself")] + PRESET_ITEMS
+_VOLUME = SOURCES["volume"].params
 DEFAULT_PRESET = DEFAULT["texture"]["preset"]
-# Each texture parameter starts at the default preset's value, or the first preset's that has it.
-_START = {}
-for _name in [DEFAULT_PRESET] + _presets.names():
-    for _key, _value in _presets.parameters(_name).items():
-        _START.setdefault(_key, _value)
-_DECLARED = {**{k: op.params[k] for op in OPS.values() for k in op.shared}, **TEXTURE_PARAMS}
+_BIG = 1e9  # Blender's float properties take finite limits
 
 
-def _texture_param(key, name, soft_max, soft_min=None, description=None):
-    """A FloatProperty for a preset parameter: its start value from the presets, its hard
-    limits from core's declaration (``core.operations``), the UI's soft range from here."""
-    p = _DECLARED[key]
-    extra = {"soft_min": soft_min} if soft_min is not None else {}
-    return FloatProperty(name=name, default=_START[key], min=max(p.lo, -1e9), max=min(p.hi, 1e9),
-                         soft_max=soft_max, description=description or p.doc, **extra)
+# Blender 5 warns about '//' paths set from scripts unless a path property says it takes them
+# (an option older versions do not have).
+_PATH_OPTIONS = ({"PATH_SUPPORTS_BLEND_RELATIVE"}
+                 if "is_path_supports_blend_relative" in bpy.types.Property.bl_rna.properties else set())
+
+
+def _prop(key, p, default=None, **extra):
+    """A bpy property for a core ``Param``: its label, description, limits, slider range and
+    menu items as declared; ``default`` instead of the declared one where given."""
+    value = p.default if default is None else default
+    if value is REQUIRED or value is None:  # nothing declared: the kind's empty value
+        value = {"choice": p.choices[0] if p.choices else "", "bool": False, "path": "", "vec3": (0.0, 0.0, 0.0)
+                 }.get(p.kind, max(p.lo, min(p.hi, 0.0)))
+    common = {"name": p.ui_label(key), "description": p.doc, **extra}
+    if p.kind == "choice":
+        return EnumProperty(items=[(str(v), label, doc) for v, label, doc in p.ui_items()], default=str(value),
+                            **common)
+    if p.kind == "bool":
+        return BoolProperty(default=bool(value), **common)
+    if p.kind == "path":
+        return StringProperty(subtype="FILE_PATH", default=value or "", options=_PATH_OPTIONS, **common)
+    if p.kind == "vec3":
+        return FloatVectorProperty(size=3, default=tuple(value), **common)
+    if p.kind not in ("number", "int"):
+        raise ValueError(f"'{key}' is a {p.kind} parameter, which a panel cannot show")
+    lo, hi = max(p.lo, -_BIG), min(p.hi, _BIG)
+    slo, shi = p.ui_range()
+    limits = {"min": lo, "max": hi, "soft_min": min(max(slo, lo), hi), "soft_max": max(min(shi, hi), lo)}
+    if p.kind == "int":
+        return IntProperty(default=int(value), **{k: int(v) for k, v in limits.items()}, **common)
+    return FloatProperty(default=float(value), **limits, **common)
+
+
+def owner(ht, key):
+    """(data, attribute) holding the preset parameter ``key`` ("op.param" or "opacity")."""
+    op, dot, name = key.partition(".")
+    return (getattr(ht.ops, op), name) if dot else (ht, key)
+
+
+def _start_values():
+    """Each shared parameter's start: the default preset's value, else the first preset's."""
+    start = {}
+    for name in [DEFAULT_PRESET] + _presets.names():
+        for key, value in _presets.parameters(name).items():
+            start.setdefault(key, value)
+    return start
 
 
 def _load_preset_values(self, _context):
     for key, value in _presets.parameters(self.preset).items():
-        setattr(self, key, value)
+        setattr(*owner(self, key), value)
 
 
 def _is_clip_candidate(_self, obj):
     return obj.type in {"MESH", "EMPTY"}
 
 
-class HypertextureSettings(bpy.types.PropertyGroup):
-    # Source
+def _group(name, annotations):
+    return type(name, (bpy.types.PropertyGroup,), {"__annotations__": annotations, "__module__": __name__})
+
+
+class _Static:
+    """The settings that are the add-on's own (not generated from a registry)."""
     source: EnumProperty(name="Source", default="SELECTED", items=[
         ("SELECTED", "Selected Meshes", "The selected mesh objects, evaluated (modifiers applied), in world space"),
-        ("VOLUME", "Volume File", "A CT or voxel volume: NRRD (.nrrd/.nhdr), or raw with its shape and type"),
+        ("VOLUME", "Volume File", f"A CT or voxel volume: {io.NRRD}, or raw with its shape and type"),
     ])
-    volume_path: StringProperty(name="Volume", subtype="FILE_PATH", description="NRRD or raw volume file")
-    threshold: FloatProperty(name="Threshold", default=0.5, description="Object = voxels at or above this value")
-    volume_up: EnumProperty(name="Up", default="z", items=[
-        ("z", "+Z", "The scan's head (or top) lies at +z"),
-        ("-z", "-Z", "The scan's head lies at -z (slices from the crown down): turned 180 degrees about X"),
-    ])
+    volume_path: StringProperty(name="Volume", subtype="FILE_PATH", options=_PATH_OPTIONS,
+                                description=f"{io.NRRD} or raw volume file")
+    threshold: FloatProperty(name="Threshold", default=0.5, description=_VOLUME["threshold"].doc.capitalize())
+    volume_up: EnumProperty(name="Up", default=_VOLUME["up"].default, items=_VOLUME["up"].ui_items())
     raw_shape: IntVectorProperty(name="Raw Shape (z, y, x)", size=3, min=0, default=(0, 0, 0),
                                  description="Voxels per axis of a raw file, slowest first")
-    raw_dtype: EnumProperty(name="Raw Type", default="uint8", items=[
-        (t, t, f"Raw voxels stored as {t}") for t in ("uint8", "int8", "uint16", "int16", "float32")])
+    raw_dtype: EnumProperty(name="Raw Type", default=io.RAW_DTYPES[0], items=[
+        (t, t, f"Raw voxels stored as {t}") for t in io.RAW_DTYPES])
     raw_spacing: FloatVectorProperty(name="Raw Spacing (z, y, x)", size=3, min=1e-6, default=(1.0, 1.0, 1.0))
     volume_own_voxels: BoolProperty(name="Scan's Own Voxels", default=True,
                                     description="Build the field on the scan's voxels; off: resample it to the "
                                                 "resolution or voxel size below (cubic voxels)")
-    resolution: IntProperty(name="Resolution", default=FIELD_RESOLUTION, min=8, max=1024,
-                            description="Voxels along the longest side of the field (object and soft region)")
+    resolution: _prop("resolution", FIELD_PARAMS["resolution"])
     use_voxel_size: BoolProperty(name="Fixed Voxel Size", default=False)
     voxel_size: FloatProperty(name="Voxel Size", default=0.05, min=1e-5, subtype="DISTANCE")
     texture_unit: EnumProperty(name="Texture Units", default="FEATURE", items=[
@@ -82,37 +130,21 @@ class HypertextureSettings(bpy.types.PropertyGroup):
                            description="Distance inside which the density is 1 (may be negative: into the object)")
     r_outer: FloatProperty(name="r_outer", default=0.1, subtype="DISTANCE",
                            description="Distance beyond which the density is 0")
-    # Texture
-    preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET, update=_load_preset_values)
-    frequency: _texture_param("frequency", "Frequency", 64.0)
-    amplitude: _texture_param("amplitude", "Amplitude", 2.0)
-    octaves: _texture_param("octaves", "Octaves", 12.0)
-    spacing: _texture_param("spacing", "Spacing", 0.5, description="Fur root spacing")
-    length: _texture_param("length", "Length", 1.0, description="Fur filament length")
-    radius: _texture_param("radius", "Radius", 0.1, description="Fur filament radius")
-    curl: _texture_param("curl", "Curl", 50.0, -50.0, description="Fur turns per unit length")
-    opacity: _texture_param("opacity", "Opacity", 100.0)
+    # Texture (the preset menus, opacity and the operations' parameters are generated)
     seed: IntProperty(name="Seed", default=0, min=0)
-    # Clipping and blending
+    # Clipping and blending (the shape menu and the shapes' own parameters are generated)
     clip_object: PointerProperty(name="Clip Object", type=bpy.types.Object, poll=_is_clip_candidate,
                                  description="The texture applies on one side of this object only")
-    clip_shape: EnumProperty(name="Clip Shape", default="PLANE", items=[
-        ("PLANE", "Plane", "The object's local XY plane; the texture applies on its +Z side"),
-        ("SPHERE", "Sphere", "A sphere at the object (radius: half its largest dimension, or an empty's size)"),
-        ("BOX", "Box", "The object's world-space bounding box"),
-        ("MESH", "Mesh", "The mesh itself (may be open: sided by its winding number)"),
-    ])
     clip_invert: BoolProperty(name="Invert", default=False, description="Apply the texture on the other side")
     blend: FloatProperty(name="Blend Width", default=0.0, min=0.0, subtype="DISTANCE",
                          description="Blend the two sides over this width (0: a hard clip)")
-    other_preset: EnumProperty(name="Other Side", items=OTHER_ITEMS, default="NONE")
     # Rendering
     camera: EnumProperty(name="Camera", default="SCENE", items=[
         ("SCENE", "Scene Camera", "The scene's active camera (framed automatically if there is none)"),
         ("AUTO", "Automatic", "Frame the object and its soft region"),
     ])
-    width: IntProperty(name="Width", default=DEFAULT["image"]["width"], min=1, max=16384)
-    height: IntProperty(name="Height", default=DEFAULT["image"]["height"], min=1, max=16384)
+    width: _prop("width", IMAGE_PARAMS["width"])
+    height: _prop("height", IMAGE_PARAMS["height"])
     step: FloatProperty(name="Step (voxels)", default=0.0, min=0.0, max=100.0,
                         description="Ray-marching step in voxels; 0: the texture's own (fur asks for finer)")
     skip: BoolProperty(name="Empty-Space Skipping", default=DEFAULT["march"]["skip"])
@@ -132,10 +164,11 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     transparent: BoolProperty(name="Transparent", default=True, description="No background colour (alpha)")
     # Output
     image_name: StringProperty(name="Image", default="Hypertexture")
-    output_path: StringProperty(name="Output File", subtype="FILE_PATH", default="",
-                                description="Also write the image here (.png or .exr); empty: image datablock only")
+    output_path: StringProperty(name="Output File", subtype="FILE_PATH", default="", options=_PATH_OPTIONS,
+                                description=f"Also write the image here ({' or '.join(extensions('image'))}); "
+                                            "empty: image datablock only")
     vdb_path: StringProperty(name="VDB File", subtype="FILE_PATH", default="//hypertexture.vdb",
-                             description="Where the baked volume goes; relative paths are relative to the .blend "
+                             options=_PATH_OPTIONS, description="Where the baked volume goes; relative paths are relative to the .blend "
                                          "file (or to the temporary folder while it is unsaved)")
     bake_voxel_size: FloatProperty(
         name="Bake Voxel Size", default=BAKE_PARAMS["voxel_size"].default, min=0.0, subtype="DISTANCE",
@@ -157,12 +190,55 @@ class HypertextureSettings(bpy.types.PropertyGroup):
     ])
 
 
-CLASSES = (HypertextureSettings,)
+CLASSES = []  # filled by build(): the property groups, in registration order
+
+
+def build():
+    """Generate the property groups from core's registries as they are now (``CLASSES``)."""
+    start = _start_values()
+    ops = {name: _group(f"HYPERTEXTURE_PG_op_{name}",
+                        {k: _prop(k, op.params[k], start.get(f"{name}.{k}")) for k in op.shared})
+           for name, op in OPS.items() if op.shared}
+    clips = {name: _group(f"HYPERTEXTURE_PG_clip_{name}", {k: _prop(k, shape.params[k]) for k in shape.user})
+             for name, shape in CLIP_SHAPES.items() if shape.user}
+    ops_group = _group("HYPERTEXTURE_PG_ops", {n: PointerProperty(type=c) for n, c in ops.items()})
+    clips_group = _group("HYPERTEXTURE_PG_clips", {n: PointerProperty(type=c) for n, c in clips.items()})
+    items = [(n, n.replace("_", " ").title(), f"The {n} preset of core") for n in _presets.names()]
+    generated = {
+        "preset": EnumProperty(name="Preset", items=items, default=DEFAULT_PRESET, update=_load_preset_values),
+        "other_preset": EnumProperty(name="Other Side", default="NONE", items=[
+            ("NONE", "Bare Soft Object", "No texture on the other side: the soft object itself")] + items),
+        "opacity": _prop("opacity", TEXTURE_PARAMS["opacity"], start.get("opacity")),
+        "ops": PointerProperty(type=ops_group),
+        "clip_shape": EnumProperty(name="Clip Shape", default="plane", items=[
+            (n, shape.label or n.title(), shape.doc) for n, shape in CLIP_SHAPES.items()]),
+        "clips": PointerProperty(type=clips_group),
+    }
+    settings = _group("HypertextureSettings", {**_Static.__annotations__, **generated})
+    CLASSES[:] = [*ops.values(), ops_group, *clips.values(), clips_group, settings]
+    return settings
+
+
+@bpy.app.handlers.persistent
+def migrate(_file=None):
+    """Settings saved before the operations' parameters moved to ``ops.<op>.<param>``
+    (``hypertexture.frequency`` and the like, kept in the file as ID properties) onto every
+    operation that shares that name, so an older .blend opens with its look."""
+    for scene in bpy.data.scenes:
+        ht = scene.hypertexture
+        for key in [k for k in ht.keys() if any(k in op.shared for op in OPS.values())]:
+            for name, op in OPS.items():
+                if key in op.shared:
+                    setattr(getattr(ht.ops, name), key, ht[key])
+            del ht[key]
 
 
 def register():
-    bpy.types.Scene.hypertexture = PointerProperty(type=HypertextureSettings)
+    bpy.types.Scene.hypertexture = PointerProperty(type=CLASSES[-1])
+    bpy.app.handlers.load_post.append(migrate)
 
 
 def unregister():
+    if migrate in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(migrate)
     del bpy.types.Scene.hypertexture

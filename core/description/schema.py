@@ -16,21 +16,32 @@ from ..texture import presets
 from .control import BARE, validate_clip
 from ..field.sources import FIELD_RESOLUTION, check_source
 from ..plugin import Param, check
+from ..render.march import FOV
 from ..render.pixels import check_adaptive
 from ..texture.chain import validate_texture
 from ..texture.colour import LIGHT_PARAMS
 
+IMAGE_PARAMS = {
+    "width": Param(256, 1, 16384, kind="int", doc="pixels"),
+    "height": Param(256, 1, 16384, kind="int", doc="pixels"),
+}
+FIELD_PARAMS = {
+    "resolution": Param(FIELD_RESOLUTION, 8, 1024, kind="int",
+                        doc="Voxels along the longest side of the field (object and soft region)"),
+    "voxel_size": Param(None, 0, np.inf, doc="world units; instead of a resolution"),
+}
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
     "field": {},  # a mesh: FIELD_RESOLUTION; a volume: its own voxels unless given
     "texture": {"preset": "fire"},
-    "image": {"width": 256, "height": 256, "background": [0.02, 0.02, 0.03]},
+    "image": {"width": IMAGE_PARAMS["width"].default, "height": IMAGE_PARAMS["height"].default,
+              "background": [0.02, 0.02, 0.03]},
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
 KEYS = {"source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
         "march", "bake", "seed", "animation"}
-BAKE_PARAMS = {  # a baked volume's voxels (core.bake)
+BAKE_PARAMS = {  # a baked volume's voxels (core.output.bake)
     "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),
     "detail": Param(1.0, 0.05, 16, doc="voxels per finest length, when voxel_size is 0"),
     "memory": Param(0.0, 0, 1e6, doc="most memory a bake may take, GiB; 0: three quarters of what is free"),
@@ -99,7 +110,7 @@ def _validate_camera(cam):
         v = cam.get(key)
         if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(np.isfinite(float(x)) for x in v)):
             raise ValueError(f"camera.{key} must be 3 finite numbers (x, y, z), got {v!r}")
-    if not 0 < float(cam.get("fov", 40.0)) < 180:
+    if not 0 < float(cam.get("fov", FOV)) < 180:
         raise ValueError(f"camera.fov must lie in (0, 180) degrees, got {cam.get('fov')}")
 
 
@@ -125,15 +136,16 @@ def _validate_unit(unit):
 
 def _validate_settings(s):
     img = s["image"]
-    for key in ("width", "height"):
+    for key, p in IMAGE_PARAMS.items():
         v = img.get(key)
-        if not isinstance(v, int) or not 1 <= v <= 16384:
-            raise ValueError(f"image.{key} must be a whole number from 1 to 16384, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int) or not p.lo <= v <= p.hi:
+            raise ValueError(f"image.{key} must be a whole number from {p.lo} to {p.hi}, got {v!r}")
     f = s["field"]
     if "voxel_size" in f and not (float(f["voxel_size"]) > 0):
         raise ValueError(f"field.voxel_size must be > 0, got {f['voxel_size']}")
-    if "voxel_size" not in f and not (8 <= int(f.get("resolution", FIELD_RESOLUTION)) <= 1024):
-        raise ValueError(f"field.resolution must be from 8 to 1024, got {f.get('resolution')}")
+    res = FIELD_PARAMS["resolution"]
+    if "voxel_size" not in f and not (res.lo <= int(f.get("resolution", res.default)) <= res.hi):
+        raise ValueError(f"field.resolution must be from {res.lo} to {res.hi}, got {f.get('resolution')}")
     m = s["march"]
     if m.get("step") is not None and not float(m["step"]) > 0:
         raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")

@@ -22,6 +22,9 @@ import numpy as np
 from ..field.parallel import THREADS
 
 
+FOV = 40.0  # a perspective camera's vertical field of view (degrees) unless it says
+ORTHO_SIZE = 2.0  # an orthographic camera's vertical extent (world units) unless it says
+
 def camera_rays(camera, width, height, pixels=None):
     """Ray origins and unit directions (H*W, 3), row 0 at the top of the image; with
     ``pixels`` (row-major indices) only those pixels' rays, in that order. A perspective
@@ -46,11 +49,11 @@ def camera_rays(camera, width, height, pixels=None):
     ys = 1 - (rows + 0.5) / height * 2
     xs = (cols + 0.5) / width * 2 - 1
     if camera.get("type", "perspective") == "orthographic":
-        half = float(camera.get("size", 2.0)) / 2
+        half = float(camera.get("size", ORTHO_SIZE)) / 2
         org = pos + (xs[..., None] * half * aspect) * right + (ys[..., None] * half) * true_up
         org = np.ascontiguousarray(org.reshape(-1, 3))
         return org, np.ascontiguousarray(np.broadcast_to(fwd, org.shape))
-    t = np.tan(np.radians(float(camera.get("fov", 40.0))) / 2)
+    t = np.tan(np.radians(float(camera.get("fov", FOV))) / 2)
     dirs = fwd + (xs[..., None] * t * aspect) * right + (ys[..., None] * t) * true_up
     dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
     dirs = np.ascontiguousarray(dirs.reshape(-1, 3))
@@ -61,11 +64,11 @@ def pixel_size(camera, height, lo, hi):
     """The world length one pixel spans at the corner of the box [lo, hi] farthest from the
     camera: the smallest any length in the box shows on screen."""
     if camera.get("type", "perspective") == "orthographic":
-        return float(camera.get("size", 2.0)) / height
+        return float(camera.get("size", ORTHO_SIZE)) / height
     pos = np.asarray(camera["position"], dtype=np.float64)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     far = float(np.linalg.norm(corners - pos, axis=1).max())
-    return 2.0 * np.tan(np.radians(float(camera.get("fov", 40.0))) / 2) * far / height
+    return 2.0 * np.tan(np.radians(float(camera.get("fov", FOV))) / 2) * far / height
 
 
 def auto_camera(lo, hi):

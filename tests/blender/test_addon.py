@@ -46,7 +46,7 @@ def test_manifest_validates_and_the_zip_holds_only_the_extension(built_zip, ext)
     names = zipfile.ZipFile(built_zip).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert "core/scene.py" in names and "hypertexture_addon/ops.py" in names
-    assert "core/presets/fire.json" in names
+    assert "core/texture/presets/fire.json" in names
     for junk in ("tests/", "bench/", ".ci/", "docs/", "requirements.txt", ".venv"):
         assert not any(n.startswith(junk) for n in names), junk
     assert not any("numpy" in n for n in names)  # never bundle numpy
@@ -85,8 +85,8 @@ def test_render_image_matches_core_for_the_same_settings(suzanne, fresh, tmp_pat
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     ref, _ = fresh.core.scene.render(scene)
     np.testing.assert_allclose(px, ref, atol=1e-6)
-    from_file = fresh.core.image.read_png(tmp_path / "suzanne.png")
-    assert np.array_equal(from_file, fresh.core.image.to_uint8(ref))
+    from_file = fresh.core.output.png.read_png(tmp_path / "suzanne.png")
+    assert np.array_equal(from_file, fresh.core.output.png.to_uint8(ref))
 
 
 def test_render_image_on_the_chess_pawn(fresh, tmp_path):
@@ -143,7 +143,7 @@ def test_fields_are_cached_until_the_mesh_or_its_matrix_changes(suzanne, fresh):
     bpy.ops.hypertexture.render_image()
     misses = cache.misses
     ht = bpy.context.scene.hypertexture
-    ht.frequency = 6.0  # texture only: no new field
+    ht.ops.warp.frequency = 6.0  # texture only: no new field
     bpy.ops.hypertexture.render_image()
     assert cache.misses == misses
     suzanne.location.x += 0.5
@@ -202,21 +202,21 @@ def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp
     sc.frame_start, sc.frame_end = 1, 2
     sc.render.filepath = str(tmp_path / "frame_####")
     sc.render.image_settings.file_format = "PNG"
-    ht.frequency = 2.0
-    ht.keyframe_insert("frequency", frame=1)
-    ht.frequency = 8.0
-    ht.keyframe_insert("frequency", frame=2)
+    ht.ops.warp.frequency = 2.0
+    ht.ops.warp.keyframe_insert("frequency", frame=1)
+    ht.ops.warp.frequency = 8.0
+    ht.ops.warp.keyframe_insert("frequency", frame=2)
     sc.frame_set(1)
     assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
     files = sorted(p.name for p in tmp_path.iterdir())
     assert files == ["frame_0001.png", "frame_0002.png"]
-    a, b = (fresh.core.image.read_png(tmp_path / f) for f in files)
+    a, b = (fresh.core.output.png.read_png(tmp_path / f) for f in files)
     assert np.abs(a.astype(int) - b.astype(int)).max() > 20
     assert sc.frame_current == 1  # the scene is left as it was
     # Frame 2 alone, from the properties at frame 2, equals the sequence's frame 2.
     sc.frame_set(2)
     ref, _ = fresh.core.scene.render(fresh.hypertexture_addon.bridge.scene_dict(bpy.context))
-    assert np.array_equal(b, fresh.core.image.to_uint8(ref))
+    assert np.array_equal(b, fresh.core.output.png.to_uint8(ref))
 
 
 def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
@@ -250,8 +250,8 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     bpy.context.view_layer.update()
     ht = bpy.context.scene.hypertexture
     ht.preset = "noise"
-    ht.frequency = 6.0        # differs from the preset's 8: sent
-    ht.amplitude = 0.05       # the preset's own: not sent
+    ht.ops.warp.frequency = 6.0        # differs from the preset's 8: sent
+    ht.ops.warp.amplitude = 0.05       # the preset's own: not sent
     ht.seed = 3
     ht.resolution = 40
     ht.auto_radii = False
@@ -259,7 +259,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     ht.width, ht.height = 60, 30
     ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
     ht.adaptive_tolerance, ht.adaptive_levels = 0.03, 3
-    ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "SPHERE", True
+    ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "sphere", True
     ht.other_preset, ht.blend = "melt", 0.25
     ht.texture_unit = "WORLD"
     got = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
@@ -281,14 +281,14 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     assert clip["type"] == "sphere" and clip["invert"] is False
     np.testing.assert_allclose(clip["center"], [0, 0, 1])
     assert clip["radius"] == pytest.approx(0.5)
-    assert got == {"texture": {"preset": "noise", "frequency": 6.0}, "seed": 3, "field": {"resolution": 40},
+    assert got == {"texture": {"preset": "noise", "warp": {"frequency": 6.0}}, "seed": 3, "field": {"resolution": 40},
                    "image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
                    "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
                              "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
                    "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2), "unit": 1.0}
 
 
-@pytest.mark.parametrize("shape", ["PLANE", "SPHERE", "BOX", "MESH"])
+@pytest.mark.parametrize("shape", ["plane", "sphere", "box", "mesh"])
 @pytest.mark.parametrize("invert", [False, True])
 def test_clip_objects_texture_the_side_they_should(suzanne, fresh, shape, invert):
     """Geometry, not just the type: the main texture applies inside the clip object (above
@@ -305,11 +305,11 @@ def test_clip_objects_texture_the_side_they_should(suzanne, fresh, shape, invert
     suzanne.data.calc_loop_triangles()
     assert len(scene["source"]["faces"]) == len(suzanne.data.loop_triangles)
     (layer,) = scene["layers"]
-    assert layer["clip"]["type"] == shape.lower()
+    assert layer["clip"]["type"] == shape
     core = fresh.core
-    grid = core.grid.Grid(np.zeros((24, 24, 24), np.float32), (0.1, 0.1, 0.1), (-1.2, -1.2, -0.6))
-    weight = core.control.clip_weight(layer, grid, grid.bounds(), core.cache.FieldCache(), "clip")
-    if shape == "PLANE":
+    grid = core.field.grid.Grid(np.zeros((24, 24, 24), np.float32), (0.1, 0.1, 0.1), (-1.2, -1.2, -0.6))
+    weight = core.description.control.clip_weight(layer, grid, grid.bounds(), core.field.cache.FieldCache(), "clip")
+    if shape == "plane":
         main_side, other_side = [0.6, 0.0, 0.3], [0.6, 0.0, -0.3]
     else:  # inside the cube (and its sphere, its box), and well outside all of them
         main_side, other_side = [0.6, 0.1, 0.05], [-0.6, 0.3, 0.0]
@@ -425,12 +425,12 @@ def test_esc_during_the_field_build_stops_it(suzanne, fresh, monkeypatch):
 
     def esc_in_build(self, fraction, label=None):
         seen.append(fraction)
-        if 0 < fraction < fresh.core.render.FIELD_SHARE:
+        if 0 < fraction < fresh.core.render.frame.FIELD_SHARE:
             self.cancel = True
         return original(self, fraction, label)
     monkeypatch.setattr(ops._Job, "progress", esc_in_build)
     assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
-    assert max(seen) < fresh.core.render.FIELD_SHARE  # it stopped within the build
+    assert max(seen) < fresh.core.render.frame.FIELD_SHARE  # it stopped within the build
     assert not any(k[0] == "field" for k in fresh.hypertexture_addon.bridge.CACHE._items)
 
 
@@ -486,16 +486,17 @@ def test_panel_draws_every_preset_and_every_property_exists(fresh):
         for source in ("SELECTED", "VOLUME"):
             ht.source = source
             ht.volume_path = "/data/head.raw"
-            for name in fresh.core.presets.names():
+            for name in fresh.core.texture.presets.names():
                 ht.preset = name
                 shown = []
                 panel.draw_settings(Recorder(shown), ht)
-                props = [n for d, n in shown if d != "op"]
+                props = [(d, n) for d, n in shown if d != "op"]
                 ops = [n for d, n in shown if d == "op"]
-                for n in props:
-                    assert n in ht.bl_rna.properties, n
-                for key in fresh.core.presets.parameters(name):
-                    assert key in props
+                for d, n in props:
+                    assert n in d.bl_rna.properties, n
+                for key in fresh.core.texture.presets.parameters(name):
+                    op, dot, param = key.partition(".")
+                    assert ((getattr(ht.ops, op), param) if dot else (ht, key)) in props, key
                 for op in ops:
                     mod, fn = op.split(".")
                     assert hasattr(getattr(bpy.ops, mod), fn), op
@@ -511,15 +512,78 @@ def test_panel_draws_every_preset_and_every_property_exists(fresh):
 def test_choosing_a_preset_loads_its_parameters_and_user_presets_round_trip(fresh, tmp_path):
     ht = bpy.context.scene.hypertexture
     ht.preset = "fur"
-    assert ht.curl == fresh.core.presets.parameters("fur")["curl"]
-    ht.curl = 3.5
+    assert ht.ops.fur.curl == fresh.core.texture.presets.parameters("fur")["fur.curl"]
+    ht.ops.fur.curl = 3.5
     assert bpy.ops.hypertexture.preset_add(name="Loose Curls") == {"FINISHED"}
     found = [p for d in bpy.utils.preset_paths("hypertexture") for p in Path(d).glob("*.py")]
     assert [p.name for p in found] == ["Loose_Curls.py"]
     ht.preset = "fire"
-    assert ht.frequency == fresh.core.presets.parameters("fire")["frequency"]
+    assert ht.ops.warp.frequency == fresh.core.texture.presets.parameters("fire")["warp.frequency"]
     bpy.ops.script.execute_preset(filepath=str(found[0]), menu_idname="HYPERTEXTURE_MT_presets")
-    assert ht.preset == "fur" and ht.curl == pytest.approx(3.5)
+    assert ht.preset == "fur" and ht.ops.fur.curl == pytest.approx(3.5)
+
+
+@pytest.fixture()
+def throwaway(fresh):
+    """The throwaway operation, preset and clip shape of tests/plugins.py registered in the
+    installed copy of core, the add-on registered again (its properties, panel rows and user
+    presets are generated at registration); afterwards all removed and registered again."""
+    import plugins
+    plugins.register(fresh.core)
+    fresh.unregister()
+    fresh.register()
+    yield fresh
+    plugins.unregister(fresh.core)
+    fresh.unregister()
+    fresh.register()
+
+
+def test_a_plugin_registered_in_core_appears_in_the_add_on(throwaway, tmp_path):
+    """One declaration, no add-on file touched: the operation's parameter is a property with
+    its declared label and ranges, a panel row for the preset that uses it, sent to core as
+    an override and saved with user presets; the clip shape is in the menu, its own parameter
+    a property and a panel row, its adapter places it at the clip object."""
+    ht = bpy.context.scene.hypertexture
+    rna = ht.ops.ripple.bl_rna.properties["depth"]
+    assert (rna.name, rna.hard_min, rna.hard_max, rna.soft_max) == ("Ripple Depth", 0.0, 1.0, pytest.approx(0.8))
+    assert ht.ops.ripple.depth == pytest.approx(0.4)  # the value of the preset that sets it
+    assert "rippled" in [i.identifier for i in ht.bl_rna.properties["preset"].enum_items]
+    ht.preset = "rippled"
+    ht.ops.ripple.depth = 0.75
+    bpy.ops.object.empty_add(location=(0.0, 0.0, 0.25))
+    empty = bpy.context.active_object
+    ht.clip_shape, ht.clip_object = "slab", empty
+    ht.clips.slab.width = 0.375
+    shown = []
+    throwaway.hypertexture_addon.panel.draw_settings(Recorder(shown), ht)
+    assert (ht.ops.ripple, "depth") in shown and (ht.clips.slab, "width") in shown
+    bpy.ops.mesh.primitive_monkey_add(size=2.0)
+    bpy.context.view_layer.update()
+    scene = throwaway.hypertexture_addon.bridge.scene_dict(bpy.context)
+    assert scene["texture"] == {"preset": "rippled", "ripple": {"depth": 0.75}}
+    clip = scene["layers"][0]["clip"]
+    assert clip["type"] == "slab" and clip["height"] == pytest.approx(0.25) and clip["width"] == 0.375
+    ht.width = ht.height = 24
+    ht.resolution = 24
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    assert bpy.ops.hypertexture.preset_add(name="Ripples") == {"FINISHED"}
+    (saved,) = [p for d in bpy.utils.preset_paths("hypertexture") for p in Path(d).glob("Ripples.py")]
+    text = saved.read_text()
+    assert "ht.ops.ripple.depth = 0.75\n" in text and "ht.clips.slab.width = 0.375\n" in text, text
+    ht.preset, ht.clip_shape = "fire", "plane"
+    bpy.ops.script.execute_preset(filepath=str(saved), menu_idname="HYPERTEXTURE_MT_presets")
+    assert (ht.preset, ht.clip_shape) == ("rippled", "slab")
+    assert ht.ops.ripple.depth == 0.75 and ht.clips.slab.width == 0.375
+
+
+def test_settings_saved_before_the_operations_groups_open_with_their_values(fresh):
+    """Files from before ``ops.<op>.<param>`` hold ``hypertexture.frequency`` and the like as
+    ID properties; on load they move onto the operations that share the name."""
+    ht = bpy.context.scene.hypertexture
+    ht["frequency"], ht["curl"] = 5.5, 2.0
+    fresh.hypertexture_addon.props.migrate()
+    assert ht.ops.warp.frequency == pytest.approx(5.5) and ht.ops.fur.curl == pytest.approx(2.0)
+    assert "frequency" not in ht.keys() and "curl" not in ht.keys()
 
 
 # ---- headless script ------------------------------------------------------------------------
@@ -541,7 +605,7 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     core = fresh.core
     z, y, x = np.mgrid[:24, :24, :24]
     ball = ((x - 11.5) ** 2 + (y - 11.5) ** 2 + (z - 11.5) ** 2 < 64).astype(np.uint8) * 200
-    core.io.write_nrrd(tmp_path / "ball.nrrd", core.grid.Grid(ball, (0.1, 0.1, 0.1), (0, 0, 0)))
+    core.field.io.write_nrrd(tmp_path / "ball.nrrd", core.field.grid.Grid(ball, (0.1, 0.1, 0.1), (0, 0, 0)))
     (tmp_path / "ball.raw").write_bytes(ball.tobytes())
     ht = bpy.context.scene.hypertexture
     ht.source = "VOLUME"

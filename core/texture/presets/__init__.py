@@ -71,6 +71,9 @@ def load(name, **overrides):
             if not isinstance(value, dict) or set(value) - set(OPS[key].shared):
                 raise ValueError(f"preset override {key!r} must be an object with some of "
                                  f"{', '.join(OPS[key].shared)}, got {value!r}")
+            if not any(st["op"] == key for st in tex["chain"]):
+                raise ValueError(f"preset {name!r} has no {key} step to override (its steps: "
+                                 f"{', '.join(st['op'] for st in tex['chain']) or 'none'})")
             for k, v in value.items():
                 _set_shared(tex, key, k, v)
         elif key == "opacity":
