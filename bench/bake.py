@@ -2,7 +2,7 @@
 
     python bench/bake.py [--quick] [--objects dodecahedron,pawn,headsq]
 
-For each object and preset at default settings (``core.bake``: the bake's voxel size from
+For each object and preset at default settings (``core.output.bake``: the bake's voxel size from
 the texture's finest length and the field's voxels): the voxel size and grid, the voxels
 the grid spans, the leaves the memory check counts (an upper bound of what a sparse grid
 holds, in MiB), the voxels that end up active (density > 0), the VDB file's size (with

@@ -4,7 +4,7 @@
 
 Each object is rendered from one fixed camera (framing the object with room for flames)
 with each preset at default settings, and as the bare soft object (no texture, a thin soft
-region) for reference. Silhouettes are alpha > 0.5. Measures (``core.look``):
+region) for reference. Silhouettes are alpha > 0.5. Measures (``bench/look_measures``):
 
 - IoU: silhouette of the preset against the bare object's;
 - below/above: silhouette area below the object's bottom / above its top, over its area;

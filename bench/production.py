@@ -34,6 +34,19 @@ from core.output.vdb import write as vdb_write  # noqa: E402
 PAWN = ROOT.parent / "shared" / "datasets" / "meshes" / "chess_pawn.obj"
 
 
+
+def addon_output():
+    """The add-on's output module (its Volume material), loaded with the extension's root
+    as the package it is inside Blender, so its relative imports of core resolve."""
+    import importlib
+    import importlib.util
+    if "hypertexture" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("hypertexture", ROOT / "__init__.py",
+                                                      submodule_search_locations=[str(ROOT)])
+        sys.modules["hypertexture"] = pkg = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(pkg)
+    return importlib.import_module("hypertexture.hypertexture_addon.output")
+
 def blender_camera(bpy, cam, width, height):
     """Core's perspective camera as a Blender camera object (vertical fov, sensor fit)."""
     pos, target = np.asarray(cam["position"]), np.asarray(cam["target"])
@@ -90,17 +103,7 @@ def main():
     vol = bpy.data.volumes.new("bake")
     vol.filepath = vdb_path
     vol.render.space = "WORLD"
-    mat = bpy.data.materials.new("bake")
-    nt = mat.node_tree
-    for n in list(nt.nodes):
-        nt.nodes.remove(n)
-    out, pv, attr = (nt.nodes.new(k) for k in ("ShaderNodeOutputMaterial", "ShaderNodeVolumePrincipled",
-                                              "ShaderNodeAttribute"))
-    attr.attribute_name = "emission"  # the add-on's emissive material (hypertexture_addon.output)
-    nt.links.new(attr.outputs["Color"], pv.inputs["Emission Color"])
-    pv.inputs["Emission Strength"].default_value = 1.0
-    pv.inputs["Color"].default_value = (0, 0, 0, 1)
-    nt.links.new(pv.outputs["Volume"], out.inputs["Volume"])
+    mat = addon_output().volume_material(glows=True)  # the material the add-on's bakes get
     vol.materials.append(mat)
     ob = bpy.data.objects.new("bake", vol)
     sc.collection.objects.link(ob)

@@ -10,7 +10,7 @@ skipped, RMSE and max error of RGBA against the reference, and the images' max d
 between skip and no-skip at the same step (should be ~0). ``--hd`` adds fire and fur on the
 chess pawn at 1920 x 1080, with adaptive-pixel rows, and the process's peak memory.
 Noise throughput (points per second per octave) is measured first. ``--picture`` also
-renders the README's CThead picture (noise, fire, fractal on the bone surface, default settings).
+renders docs/rendering.md's CThead picture (noise, fire, fractal on the bone surface, default settings).
 """
 from __future__ import annotations
 

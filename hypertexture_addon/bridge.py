@@ -144,7 +144,7 @@ def clip_surface(ht, context):
 
 
 def camera_dict(cam_obj, width, height):
-    """A Blender camera as core's camera (fov is vertical, as in core.march)."""
+    """A Blender camera as core's camera (fov is vertical, as in core.render.march)."""
     m = cam_obj.matrix_world
     pos = np.array(m.translation, dtype=np.float64)
     fwd = -np.array(m.col[2][:3], dtype=np.float64)

@@ -195,7 +195,7 @@ def preview_scene(scene):
 
 
 def _bake_to(path, scene, progress):
-    """Bake ``scene`` into a temporary VDB beside ``path``: (temporary path, core.bake.Bake,
+    """Bake ``scene`` into a temporary VDB beside ``path``: (temporary path, core.output.bake.Bake,
     active voxels per grid). The memory is checked before anything is allocated."""
     bk = prepare(scene, cache=bridge.CACHE, progress=progress)
     tmp, active = output.stage_vdb(path, bk.grid, slabs(bk, progress=later(progress, bk.md.done)))

@@ -124,7 +124,7 @@ def openvdb():
 
 
 def write_vdb(path, bg, parts):
-    """Core's bake slabs as sparse grids in ``path`` (``core.vdb.write``), written as is:
+    """Core's bake slabs as sparse grids in ``path`` (``core.output.vdb.write``), written as is:
     callers write to a ``temp_path`` and rename once all is done."""
     return vdb_write(openvdb(), path, bg, parts)
 

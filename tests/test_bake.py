@@ -1,4 +1,4 @@
-"""core.bake: the volume for OpenVDB is the sampler at its voxel centres, empty where it
+"""core.output.bake: the volume for OpenVDB is the sampler at its voxel centres, empty where it
 skips, full where light cannot reach, and a volume renderer integrating it (emission and
 extinction per unit length) sees what ``render`` draws."""
 import numpy as np

@@ -1,4 +1,4 @@
-"""Clipping, blending and animation (paper Sect. 4): core.control and its use in scenes."""
+"""Clipping, blending and animation (paper Sect. 4): core.description.control and its use in scenes."""
 import json
 
 import numpy as np

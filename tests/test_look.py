@@ -1,4 +1,4 @@
-"""The look floors (core.look) on a small object, so a change cannot silently swallow it."""
+"""The look floors (bench/look_measures) on a small object, so a change cannot silently swallow it."""
 import numpy as np
 import pytest
 from conftest import raw_ball

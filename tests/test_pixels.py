@@ -1,4 +1,4 @@
-"""Adaptive pixels (core.pixels) and the marcher's tiles on both cores: against full marches."""
+"""Adaptive pixels (core.render.pixels) and the marcher's tiles on both cores: against full marches."""
 import threading
 
 import numpy as np

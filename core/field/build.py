@@ -79,7 +79,7 @@ def combine_needs(needs):
 def volume_voxels(volume, f, key, cache):
     """A scan's voxels for its field: its own unless the scene's ``field`` asks for others
     (``voxel_size``, or ``resolution`` voxels along the longest side), then resampled to
-    cubic voxels of that size (``core.grid.resample``), once per source and size."""
+    cubic voxels of that size (``core.field.grid.resample``), once per source and size."""
     if "voxel_size" in f:
         h = float(f["voxel_size"])
     elif "resolution" in f:

@@ -11,7 +11,7 @@ import numpy as np
 
 
 def write(vdb, path, bg, parts):
-    """Write the slabs ``parts`` ((k0, {name: array (k, ny, nx[, 3])}), ``core.bake.slabs``)
+    """Write the slabs ``parts`` ((k0, {name: array (k, ny, nx[, 3])}), ``core.output.bake.slabs``)
     of the ``BakeGrid`` ``bg`` to ``path``; returns {name: active voxels}.
 
     Each slab is copied in at z index k0 with tolerance 0 (the default), so only voxels

@@ -1,4 +1,4 @@
-"""Rendering a scene: the medium of one frame, then an image (``render``); ``core.bake`` bakes it.
+"""Rendering a scene: the medium of one frame, then an image (``render``); ``core.output.bake`` bakes it.
 
 The medium is what both share: the validated scene, its distance field, the sampler
 (textures, layers, clips) and the empty-space skipping bound.
@@ -45,7 +45,7 @@ class Medium:
 
 
 def animation_reach(scene, s, unit):
-    """What a scene needs of its field (``core.fields.reach``), over all its frames when animated."""
+    """What a scene needs of its field (``core.field.build.reach``), over all its frames when animated."""
     if not scene.get("animation"):
         return reach(s, unit)
     return combine_needs([reach(validate(scene, fr), unit) for fr in animation.frames(scene)])

@@ -128,7 +128,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
     (already shaded) colour of that sample. ``sigma`` is the opacity per unit length at
     D = 1; a sampler may instead return a third array, the extinction per unit length of
-    each sample (blended textures of different opacity, ``core.control``).
+    each sample (blended textures of different opacity, ``core.description.control``).
     ``progress(fraction of rays finished)`` is called every step, always in the caller's
     thread (it may raise to stop).
     Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").

@@ -45,7 +45,7 @@ def check_adaptive(spec, where="march.adaptive"):
 def auto_levels(detail_pixels):
     """Levels whose first lattice (every 2**L-th pixel) is no coarser than the scene's finest
     detail as it shows on screen (``detail_pixels``, at the farthest the object reaches): the
-    criterion a bake's voxels meet (``core.bake``), on the screen. floor(log2 of it); 0
+    criterion a bake's voxels meet (``core.output.bake``), on the screen. floor(log2 of it); 0
     (every pixel marched) below two pixels."""
     if not np.isfinite(detail_pixels) or detail_pixels < 2:
         return 0

@@ -108,7 +108,7 @@ def displacement_box(tex):
 
     Tighter than ``displacement_bound`` where a warp moves one axis only, or one way only
     (turbulence is never negative, so fire's lookups all move down): empty-space skipping
-    uses it (``core.grid.swept_minimum``). Offsets of successive steps add (a Minkowski sum).
+    uses it (``core.field.grid.swept_minimum``). Offsets of successive steps add (a Minkowski sum).
     """
     lo, hi = np.zeros(3), np.zeros(3)
     for st in tex["chain"]:

@@ -1,6 +1,6 @@
 """Texture operations (the paper's DMFs, eq. 2), each declared once in ``OPS``.
 
-An operation states its parameters (``core.params.Param``: default, range, how lengths
+An operation states its parameters (``core.plugin.Param``: default, range, how lengths
 scale to world units), its stage, its evaluation and what it means for the renderer:
 
 * ``stage`` "position": it moves the point at which the object is looked up (the paper's

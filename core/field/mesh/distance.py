@@ -6,7 +6,7 @@ distance to the triangles themselves, only where the hypertexture can reach:
 * **Band.** Every voxel within ``band`` of the surface gets its exact Euclidean distance
   to the nearest triangle, to the float32 rounding of its square (a unit in the last
   place of the float32 field). The candidates for a voxel are the features (face, edge,
-  vertex) whose Voronoi region holds it (``core.voronoi``: prisms, wedges and cones
+  vertex) whose Voronoi region holds it (``core.field.mesh.voronoi``: prisms, wedges and cones
   scan-converted along lattice lines), each with its distance to the feature's plane,
   line or point, which is the triangle's there; a zero-area triangle falls back to its
   edges, a repeated vertex to a point. A voxel is visited about once per feature near it
@@ -87,7 +87,7 @@ def _visit(tri, f, grid, band, scatter, tick=None):
     """Every voxel within ``band`` of the mesh, with candidate triangles, into ``scatter``.
 
     The candidates are the triangles whose face, edge or vertex region holds the voxel
-    (``core.voronoi``): one of them is the nearest. A candidate's distance is its
+    (``core.field.mesh.voronoi``): one of them is the nearest. A candidate's distance is its
     feature's (exact there), or the triangle's own in a region's margin.
     """
     h = grid.spacing[0]
@@ -304,7 +304,7 @@ def voxelize(vertices, faces, voxel_size, padding, bounds=None, shape=None):
     """The paper's route, step 1: a solid voxelisation (inside = winding-number sign).
 
     Returns a Grid of booleans over the mesh's bounds padded by ``padding``; pass it to
-    ``core.distance.distance_field`` to finish the paper's pipeline with any transform.
+    ``core.field.distance.distance_field`` to finish the paper's pipeline with any transform.
     """
     h = float(voxel_size)
     g = mesh_distance_field(vertices, faces, h, max(2.0 * h, 1e-300), signed=True,

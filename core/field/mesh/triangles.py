@@ -172,7 +172,7 @@ _BOX_PAIRS = 1 << 20  # candidate pairs of the sweep per chunk
 def crossed_faces(tri, f, part=None, across=False):
     """Per triangle: whether another triangle that shares no vertex with it meets it.
 
-    ``f`` indexes vertices by position (``core.mesh.weld``), so neighbours across an edge
+    ``f`` indexes vertices by position (``core.field.mesh.weld``), so neighbours across an edge
     or a vertex are left out however the file shares vertices. ``across``: only triangles
     of another connected part (``part``) count. Candidates are pairs whose boxes overlap
     (a sweep along the mesh's longest axis); two triangles not in one plane meet iff an

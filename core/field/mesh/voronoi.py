@@ -84,7 +84,7 @@ class Regions:
     feature is the plane ``normal`` . p = ``offset`` (faces), else the line or point of
     ``centre``/``axis``. Within ``TOL`` outside the first ``strict`` planes the feature can
     be nearer than the triangle (everywhere else in the region the two distances agree).
-    ``code`` names the feature within its triangle as ``core.triangles._closest`` does:
+    ``code`` names the feature within its triangle as ``core.field.mesh.triangles._closest`` does:
     0 the face, 1 + i edge i (corner i to i + 1), 4 + i corner i.
     """
 

@@ -190,7 +190,7 @@ def _centroid_winding(tri):
     # Clustered (fast) winding numbers above _CLUSTER_ABOVE faces: these values only meet
     # thresholds (|w| > 1/2 for the side, 0.1 off k + 1/2 for a rim), and the dipole far
     # field stays well within those margins of the exact sum on real meshes (tested
-    # against the exact sum; README's mesh section gives the figures).
+    # against the exact sum; docs/distance-fields.md gives the figures).
     return winding_number(tri, tri.centroid, exclude=np.arange(len(tri)), exact_below=_CLUSTER_ABOVE)
 
 
@@ -199,7 +199,7 @@ _CANDIDATES = 1 << 21  # triangle-line pairs per chunk of the crossing scan
 
 def lattice_winding(corners, shape, zyx):
     """Winding numbers of a closed surface (each directed edge matched by its reverse,
-    ``core.mesh.closed_faces``) at lattice points, exactly, by counting crossings.
+    ``core.field.mesh.closed_faces``) at lattice points, exactly, by counting crossings.
 
     ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z) of a grid of
     ``shape`` (nz, ny, nx); ``zyx`` (k, 3): integer lattice points. Off a closed surface
