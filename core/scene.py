@@ -9,12 +9,12 @@ skipping; ``core.render.frame``), then the march (``render``, ``render_frames``)
 from here.
 """
 from .description.animation import frame_path, frames, scene_at
-from .field.cache import FieldCache, fingerprint
 from .description.control import BARE, two_sided
+from .description.schema import DEFAULT, default_scene, resolve_texture, validate
 from .field.build import Field, build_field
+from .field.cache import FieldCache, fingerprint
 from .output.bake import BakeGrid, bake, slabs
 from .render.frame import Cancelled, Medium, medium, render, render_frames
-from .description.schema import DEFAULT, default_scene, resolve_texture, validate
 from .texture.chain import is_emissive
 
 __all__ = ["BARE", "DEFAULT", "BakeGrid", "Cancelled", "Field", "FieldCache", "Medium", "bake", "build_field",

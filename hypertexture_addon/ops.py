@@ -13,11 +13,11 @@ import threading
 import bpy
 import numpy as np
 
+from . import bridge, output
 from ..core.output.bake import prepare, slabs
 from ..core.output.formats import FORMATS, format_of
 from ..core.render.frame import later
 from ..core.scene import Cancelled, frame_path, render
-from . import bridge, output
 
 
 class _Job:

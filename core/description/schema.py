@@ -11,15 +11,14 @@ import copy
 import numpy as np
 
 from . import animation
-
-from ..texture import presets
-from .control import BARE, validate_clip
 from ..field.sources import FIELD_RESOLUTION, check_source
 from ..plugin import Param, check
 from ..render.march import FOV
 from ..render.pixels import check_adaptive
+from ..texture import presets
 from ..texture.chain import validate_texture
 from ..texture.colour import LIGHT_PARAMS
+from .control import BARE, validate_clip
 
 IMAGE_PARAMS = {
     "width": Param(256, 1, 16384, kind="int", doc="pixels"),

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..plugin import Param, Registry, check
 from . import io, shapes
+from ..plugin import Param, Registry, check
 from .cache import fingerprint
 from .distance import segment
 from .grid import Grid

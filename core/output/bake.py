@@ -37,11 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..description.schema import validate
 from ..field.build import world_textures
 from ..field.grid import gradient
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
-from ..description.schema import validate
 from ..texture.chain import is_emissive, keeps_solid, move_bound
 from ..texture.colour import LIGHT_PARAMS
 

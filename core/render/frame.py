@@ -12,16 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..description import animation, control
-from ..field.cache import FieldCache, fingerprint
-from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
-from ..field.sources import cached_source, texture_unit
-from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
-from .march import auto_camera, camera_rays, march, pixel_size, ray_box
-from ..texture.noise import pixel_jitter
-from .pixels import auto_levels, check_adaptive, refine
 from ..description.schema import validate
+from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
+from ..field.cache import FieldCache, fingerprint
+from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
+from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
+from ..texture.noise import pixel_jitter
 from ..texture.sampler import make_sampler, splits
+from .march import auto_camera, camera_rays, march, pixel_size, ray_box
+from .pixels import auto_levels, check_adaptive, refine
 
 
 class Cancelled(Exception):

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dmf
-from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
 from ..plugin import Param, Registry
+from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
 
 AXES = {"x": 0, "y": 1, "z": 2}
 WARP_KINDS = ("noise", "turbulence", "fractal")

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..grid import Grid, as_spacing
-from .chamfer import chamfer, cityblock
 from .band import edt_squared_band
 from .brute import brute_squared
+from .chamfer import chamfer, cityblock
 from .exact import edt
 from .surface import classify, segment, surface_voxels
 from .vector import VECTOR_METHODS, vector_distance, vector_sites

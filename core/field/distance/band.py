@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parallel import map_chunks
 from . import envelope
+from ..parallel import map_chunks
 from .exact import row_index_distance, unit_ratio
 from .window import window_step
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parallel import map_chunks
 from . import envelope
+from ..parallel import map_chunks
 from .window import line_pass
 
 def _pass_axes(shape):
