@@ -188,6 +188,7 @@ def _render(args):
         anim["frames"] = [start, end]
         anim["tracks"] = list(anim.get("tracks", [])) + [_track(a, start, end, scene) for a in args.animate]
     write = FORMATS[format_of(args.out, "image", "--out", core_only=True)].write
+    io.check_writable(args.out, "--out")
     t = time.perf_counter()
     if not scene.get("animation"):
         img, info = render(scene)
@@ -209,6 +210,8 @@ def _report(path, img, info, t):
 
 
 def _field(args):
+    if args.out:
+        io.check_writable(args.out, "--out")
     if args.volume:
         grid = io.read_volume(args.volume)
         if args.threshold is None:

@@ -41,20 +41,35 @@ def mesh_arrays(obj, depsgraph):
     return v, f.reshape(-1, 3).astype(np.int64)
 
 
+# Object types whose evaluated geometry is a mesh (a curve with a bevel or an extrusion,
+# text, a surface, metaballs): Blender renders their faces, and so do we.
+GEOMETRY = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+
+
+def _a(word):
+    return ("an " if word[:1] in "aeiou" else "a ") + word
+
+
 def selected_meshes(context, exclude=()):
-    """The selected mesh objects' triangles, combined (a union), with clear errors."""
+    """The selected objects' triangles (evaluated: modifiers applied, curves and text as
+    Blender renders them), combined (a union), with clear errors."""
     objs = [o for o in context.selected_objects if o not in exclude]
     if not objs:
+        if any(o in exclude for o in context.selected_objects):
+            raise ValueError(f"Only the clip object '{exclude[0].name}' is selected, and a clip object is "
+                             "never part of the source: select the mesh to texture too")
         raise ValueError("No mesh selected: select one or more mesh objects (or use a volume file as the source)")
-    bad = [o for o in objs if o.type != "MESH"]
+    bad = [o for o in objs if o.type not in GEOMETRY]
     if bad:
-        raise ValueError(f"'{bad[0].name}' is a {bad[0].type.lower()}, not a mesh: select mesh objects only")
+        raise ValueError(f"'{bad[0].name}' is {_a(bad[0].type.lower())}, not a mesh: select objects with faces "
+                         "(meshes, curves with a bevel or an extrusion, text)")
     dg = context.evaluated_depsgraph_get()
     parts = []
     for o in objs:
         v, f = mesh_arrays(o, dg)
         if len(f) == 0:
-            raise ValueError(f"'{o.name}' has no faces: hypertexture needs a surface")
+            hint = " (give a curve a bevel depth or an extrusion)" if o.type == "CURVE" else ""
+            raise ValueError(f"'{o.name}' has no faces: hypertexture needs a surface{hint}")
         parts.append((v, f))
     return combine(parts) if len(parts) > 1 else parts[0]
 

@@ -10,6 +10,7 @@ import tempfile
 import bpy
 import numpy as np
 
+from ..core.field.io import check_writable, new_file_mode
 from ..core.output.formats import format_of
 from ..core.output.png import write_png
 from ..core.output.vdb import write as vdb_write
@@ -51,6 +52,11 @@ def make_folder(path, what, made):
     except OSError as e:
         raise ValueError(f"{what}: cannot create folder '{os.path.dirname(path)}': {e.strerror}") from None
     made.extend(missing)
+    try:
+        check_writable(path, what)
+    except ValueError:
+        remove_folders(made)
+        raise
     return path
 
 
@@ -65,10 +71,12 @@ def remove_folders(made):
 
 
 def temp_path(final):
-    """A fresh temporary file beside ``final`` (same folder, so the rename is atomic)."""
+    """A fresh temporary file beside ``final`` (same folder, so the rename is atomic), with
+    the mode any new file gets (mkstemp's are private, and the rename would keep that)."""
     folder, name = os.path.split(final)
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=os.path.splitext(name)[1] or ".tmp", dir=folder)
     os.close(fd)
+    os.chmod(tmp, new_file_mode())
     return tmp
 
 

@@ -21,7 +21,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
                        IntVectorProperty, PointerProperty, StringProperty)
 
 from ..core.description.control import CLIP_SHAPES
-from ..core.description.schema import BAKE_PARAMS, DEFAULT, FIELD_PARAMS, IMAGE_PARAMS
+from ..core.description.schema import BAKE_PARAMS, DEFAULT, FIELD_PARAMS, IMAGE_PARAMS, MARCH_PARAMS
 from ..core.field import io
 from ..core.field.sources import SOURCES
 from ..core.output.formats import extensions
@@ -65,8 +65,8 @@ def _prop(key, p, default=None, **extra):
     slo, shi = p.ui_range()
     limits = {"min": lo, "max": hi, "soft_min": min(max(slo, lo), hi), "soft_max": max(min(shi, hi), lo)}
     if p.kind == "int":
-        return IntProperty(default=int(value), **{k: int(v) for k, v in limits.items()}, **common)
-    return FloatProperty(default=float(value), **limits, **common)
+        return IntProperty(**{"default": int(value), **{k: int(v) for k, v in limits.items()}, **common})
+    return FloatProperty(**{"default": float(value), **limits, **common})
 
 
 def owner(ht, key):
@@ -143,9 +143,11 @@ class _Static:
         ("SCENE", "Scene Camera", "The scene's active camera (framed automatically if there is none)"),
         ("AUTO", "Automatic", "Frame the object and its soft region"),
     ])
-    width: _prop("width", IMAGE_PARAMS["width"])
-    height: _prop("height", IMAGE_PARAMS["height"])
-    step: FloatProperty(name="Step (voxels)", default=0.0, min=0.0, max=100.0,
+    # A hard maximum beyond core's, so a size too large is refused with the limit and the
+    # memory it needs (core.render.frame) instead of being clamped without a word.
+    width: _prop("width", IMAGE_PARAMS["width"], max=1 << 20)
+    height: _prop("height", IMAGE_PARAMS["height"], max=1 << 20)
+    step: FloatProperty(name="Step (voxels)", default=0.0, min=0.0, max=MARCH_PARAMS["step_voxels"].hi,
                         description="Ray-marching step in voxels; 0: the texture's own (fur asks for finer)")
     skip: BoolProperty(name="Empty-Space Skipping", default=DEFAULT["march"]["skip"])
     jitter: BoolProperty(name="Jitter", default=DEFAULT["march"]["jitter"])

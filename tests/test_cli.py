@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from core.field.io import read_nrrd
 
@@ -48,3 +49,20 @@ def test_default_render_writes_a_png(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
     r = run("render", "--size", "48", "40", "--adaptive", "0.02", "--out", str(out))
     assert r.returncode == 0, r.stderr
+
+
+def test_outputs_that_cannot_be_written_or_held_are_refused_before_any_work(tmp_path):
+    """The user's own path named (not a temporary file), and an image too large for memory
+    refused with the memory it needs, both before the field is built."""
+    from core.render.frame import check_image_memory
+    r = run("render", "--out", "/proc/x.png")
+    assert r.returncode == 2 and "--out /proc/x.png: cannot write in /proc" in r.stderr
+    r = run("render", "--out", str(tmp_path / "no" / "x.png"))
+    assert r.returncode == 2 and "does not exist" in r.stderr and ".tmp" not in r.stderr
+    r = run("render", "--size", "20000", "20000", "--out", str(tmp_path / "x.png"))
+    assert r.returncode == 2 and "from 1 to 16384, got 20000" in r.stderr
+    r = run("field", "--out", "/proc/f.nrrd")
+    assert r.returncode == 2 and "cannot write in /proc" in r.stderr
+    with pytest.raises(ValueError, match=r"a 16384 x 16384 image needs about 80\.0 GiB to render, but 6\.0 GiB"):
+        check_image_memory(16384, 16384, available=8 << 30)
+    check_image_memory(1920, 1080, available=8 << 30)

@@ -29,6 +29,9 @@ FIELD_PARAMS = {
                         doc="Voxels along the longest side of the field (object and soft region)"),
     "voxel_size": Param(None, 0, np.inf, doc="world units; instead of a resolution"),
 }
+MARCH_PARAMS = {
+    "step_voxels": Param(None, 0.01, 100, doc="the ray-marching step in voxels (default: the texture's own)"),
+}
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
     "field": {},  # a mesh: FIELD_RESOLUTION; a volume: its own voxels unless given
@@ -148,8 +151,9 @@ def _validate_settings(s):
     m = s["march"]
     if m.get("step") is not None and not float(m["step"]) > 0:
         raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
-    if m.get("step_voxels") is not None and not 0.01 <= float(m["step_voxels"]) <= 100:
-        raise ValueError(f"march.step_voxels must lie in [0.01, 100] (voxels), got {m['step_voxels']}")
+    sv = MARCH_PARAMS["step_voxels"]
+    if m.get("step_voxels") is not None and not sv.lo <= float(m["step_voxels"]) <= sv.hi:
+        raise ValueError(f"march.step_voxels must lie in [{sv.lo}, {sv.hi}] (voxels), got {m['step_voxels']}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
     check_adaptive(m.get("adaptive"))

@@ -156,21 +156,48 @@ def read_nrrd(path):
     return Grid(values, as_spacing(spacing_xyz[::-1]), origin_xyz[::-1])
 
 
+def _temp_beside(path, what):
+    """A new temporary file in ``path``'s folder: (fd, name); ValueError naming ``path``."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"{what} {path}: the folder {folder} does not exist")
+    try:
+        return tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    except OSError as e:
+        raise ValueError(f"{what} {path}: cannot write in {folder} ({e.strerror})") from None
+
+
+def new_file_mode():
+    """The mode a new file gets (0o666 less the umask), read without changing the umask
+    where the system tells it (Linux), since setting it is process-wide."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def check_writable(path, what="output"):
+    """Refuse, before any work, an output whose folder cannot take a new file (a trial
+    file is made there and removed, which also catches what permission bits do not say)."""
+    fd, tmp = _temp_beside(path, what)
+    os.close(fd)
+    os.unlink(tmp)
+
+
 def atomic_write(path, data: bytes):
     """Write bytes to ``path`` through a temporary file in the same folder, then rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    fd, tmp = _temp_beside(path, "output")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         # mkstemp makes the file private; give it the mode a plain open() would have.
-        if os.path.exists(path):
-            mode = os.stat(path).st_mode & 0o7777
-        else:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
+        os.chmod(tmp, os.stat(path).st_mode & 0o7777 if os.path.exists(path) else new_file_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

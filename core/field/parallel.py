@@ -1,7 +1,8 @@
-"""Two-thread chunk maps: NumPy releases the GIL inside its loops, and the machines we
-target have two cores or more."""
+"""The machine's resources: two-thread chunk maps (NumPy releases the GIL inside its loops,
+and the machines we target have two cores or more) and the memory available now."""
 from __future__ import annotations
 
+import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
@@ -36,3 +37,18 @@ def map_chunks(fn, items, threads=None, tick=None):
             out.append(pending.popleft().result())
             tick(len(out) / total)
         return out
+
+
+def available_memory():
+    """Bytes of memory available to this process now (Linux's MemAvailable, else free pages)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 4 << 30  # unknown (Windows): assume a modest machine

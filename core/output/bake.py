@@ -40,6 +40,7 @@ import numpy as np
 from ..description.schema import validate
 from ..field.build import world_textures
 from ..field.grid import gradient
+from ..field.parallel import available_memory
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
 from ..texture.chain import is_emissive, keeps_solid, move_bound
@@ -68,21 +69,6 @@ class BakeGrid:
     @property
     def voxels(self):
         return int(np.prod(self.shape))
-
-
-def available_memory():
-    """Bytes of memory available to this process now (Linux's MemAvailable, else free pages)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return 4 << 30  # unknown (Windows): assume a modest machine
 
 
 def bake_voxel(md, settings):

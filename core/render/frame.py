@@ -16,6 +16,7 @@ from ..description.schema import validate
 from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
 from ..field.cache import FieldCache, fingerprint
 from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
+from ..field.parallel import available_memory
 from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
 from ..texture.noise import pixel_jitter
@@ -175,6 +176,21 @@ def finest_detail(md):
                + [0.5 * (md.r_outer - md.r_inner), float(md.field.grid.spacing.min())])
 
 
+# What a render holds per pixel at its peak (rays, their march state, the image in float64
+# and float32), measured with tracemalloc between 512**2 and 1024**2 pixels: about 300 bytes.
+BYTES_PER_PIXEL = 320
+
+
+def check_image_memory(width, height, available=None):
+    """Refuse, before any work, an image whose render would not fit in three quarters of the
+    memory available now, naming its size and the memory it needs."""
+    need = width * height * BYTES_PER_PIXEL
+    limit = 0.75 * (available_memory() if available is None else available)
+    if need > limit:
+        raise ValueError(f"a {width} x {height} image needs about {need / (1 << 30):.1f} GiB to render, "
+                         f"but {limit / (1 << 30):.1f} GiB is free to use: render it smaller")
+
+
 def render(scene, field=None, frame=None, cache=None, progress=None):
     """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
 
@@ -183,6 +199,8 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     so fields are built once per source, voxel size and band; ``progress(fraction)`` is
     called as rays finish and may raise ``Cancelled``.
     """
+    size = validate(scene, frame)["image"]
+    check_image_memory(size["width"], size["height"])
     md = medium(scene, frame, field, cache, progress=progress)
     s, grid = md.s, md.field.grid
     m = s["march"]

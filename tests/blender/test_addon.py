@@ -350,6 +350,52 @@ def test_a_non_mesh_object_is_named(fresh):
     assert "'Camera' is a camera, not a mesh" in _error(bpy.ops.hypertexture.render_image)
 
 
+def test_an_empty_is_named_with_its_article_and_a_lone_clip_object_says_so(fresh):
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.object.empty_add()
+    assert "'Empty' is an empty, not a mesh" in _error(bpy.ops.hypertexture.render_image)
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.mesh.primitive_plane_add()
+    bpy.context.scene.hypertexture.clip_object = bpy.context.active_object
+    assert "Only the clip object 'Plane' is selected" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_curves_and_text_with_faces_render_as_blender_evaluates_them(fresh, tmp_path):
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.curve.primitive_bezier_circle_add(radius=1.0)
+    curve = bpy.context.active_object
+    assert "has no faces" in _error(bpy.ops.hypertexture.render_image) and "bevel" in _error(
+        bpy.ops.hypertexture.render_image)
+    curve.data.bevel_depth = 0.2
+    ht = bpy.context.scene.hypertexture
+    ht.width = ht.height = 24
+    ht.resolution = 24
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.object.text_add()
+    bpy.context.active_object.data.extrude = 0.1
+    src = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["source"]
+    assert len(src["faces"]) > 100
+
+
+def test_outputs_get_the_mode_new_files_get_and_unwritable_folders_are_refused_first(suzanne, fresh, tmp_path):
+    need_openvdb(fresh)
+    ht = bpy.context.scene.hypertexture
+    ht.vdb_path = str(tmp_path / "v.vdb")
+    ht.resolution = 16
+    assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+    assert (tmp_path / "v.vdb").stat().st_mode & 0o777 == fresh.core.field.io.new_file_mode()
+    ht.output_path = "/proc/x.png"
+    assert "cannot write in /proc" in _error(bpy.ops.hypertexture.render_image)
+
+
+def test_an_image_too_large_is_refused_not_clamped(suzanne):
+    ht = bpy.context.scene.hypertexture
+    ht.width = ht.height = 20000
+    assert ht.width == 20000
+    assert "image.width must be a whole number from 1 to 16384, got 20000" in _error(bpy.ops.hypertexture.render_image)
+
+
 def test_an_empty_mesh_is_refused(fresh):
     bpy.ops.object.select_all(action="DESELECT")
     me = bpy.data.meshes.new("empty")
