@@ -85,10 +85,32 @@ def _source(context, ht):
                 raise ValueError("A raw volume needs its shape (z, y, x): set Raw Shape, or use an NRRD file")
             src["raw"] = {"shape": list(ht.raw_shape), "dtype": ht.raw_dtype, "spacing": list(ht.raw_spacing)}
         return src
-    uses = CLIP_SHAPES[ht.clip_shape].needs_object and ht.clip_object is not None
-    exclude = (ht.clip_object,) if uses else ()
-    v, f = selected_meshes(context, exclude)
+    v, f = selected_meshes(context, _clip_exclusion(ht))
     return {"type": "mesh", "vertices": v, "faces": f}
+
+
+def _clip_exclusion(ht):
+    uses = CLIP_SHAPES[ht.clip_shape].needs_object and ht.clip_object is not None
+    return (ht.clip_object,) if uses else ()
+
+
+def source_objects(context, ht):
+    """The objects whose surface is the source (none for a volume file)."""
+    if ht.source == "VOLUME":
+        return []
+    return [o for o in context.selected_objects if o not in _clip_exclusion(ht) and o.type in GEOMETRY]
+
+
+def hide_sources(objs, ht):
+    """After a bake: hide the source objects ``objs`` from renders (the Volume object takes
+    their place; a surface inside it would poke through the flames), if the settings say
+    so. Returns the names hidden."""
+    if not ht.hide_source:
+        return []
+    hidden = [o for o in objs if not o.hide_render]
+    for o in hidden:
+        o.hide_render = True
+    return [o.name for o in hidden]
 
 
 def _value(v, p):

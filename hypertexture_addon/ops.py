@@ -16,6 +16,7 @@ import numpy as np
 from . import bridge, output
 from ..core.output.bake import prepare, slabs
 from ..core.output.formats import FORMATS, format_of
+from ..core.output.vdb import check_voxel
 from ..core.render.frame import later
 from ..core.scene import Cancelled, frame_path, render
 
@@ -198,6 +199,7 @@ def _bake_to(path, scene, progress):
     """Bake ``scene`` into a temporary VDB beside ``path``: (temporary path, core.output.bake.Bake,
     active voxels per grid). The memory is checked before anything is allocated."""
     bk = prepare(scene, cache=bridge.CACHE, progress=progress)
+    check_voxel(bk.grid)
     tmp, active = output.stage_vdb(path, bk.grid, slabs(bk, progress=later(progress, bk.md.done)))
     return tmp, bk, active
 
@@ -254,6 +256,7 @@ class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
     def plan(self, context):
         ht = context.scene.hypertexture
         scene = bridge.scene_dict(context, ht)
+        sources = bridge.source_objects(context, ht)
         path = output.output_path(ht.vdb_path, "VDB file")
         format_of(path, "volume", f"VDB file '{ht.vdb_path}'")
         output.make_folder(path, "VDB file", self._made)
@@ -267,10 +270,12 @@ class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
             tmp, bk, active = result
             os.replace(tmp, path)
             obj = output.volume_object(context, "Hypertexture Volume", path, bk.glows)
+            hidden = bridge.hide_sources(sources, ht)
             bg = bk.grid
             nz, ny, nx = bg.shape
             return (f"Hypertexture: baked {nx} x {ny} x {nz} voxels of {bg.voxel:.4g} ({active['density']:,} "
-                    f"active) to {path} (object '{obj.name}')")
+                    f"active) to {path} (object '{obj.name}')"
+                    + (f"; hidden from renders: {', '.join(hidden)}" if hidden else ""))
         return work, finish
 
 
@@ -285,6 +290,7 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         ht = sc.hypertexture
         frames = list(range(sc.frame_start, sc.frame_end + 1, max(1, sc.frame_step)))
         volumes = ht.animation_output == "VOLUMES"
+        sources = bridge.source_objects(context, ht)
         if volumes:
             base = output.output_path(ht.vdb_path, "VDB file")
             vdb = FORMATS["vdb"].extensions[0]
@@ -334,10 +340,13 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                     os.replace(item, p)
                 else:
                     output.write_image(p, item)
+            hidden = []
             if volumes:
                 output.volume_object(context, "Hypertexture Volume", paths[0], glows,
                                      sequence=(frames[0], len(frames)))
-            return f"Hypertexture: {len(frames)} frames written ({paths[0]} ... {paths[-1]})"
+                hidden = bridge.hide_sources(sources, ht)
+            return (f"Hypertexture: {len(frames)} frames written ({paths[0]} ... {paths[-1]})"
+                    + (f"; hidden from renders: {', '.join(hidden)}" if hidden else ""))
         return work, finish
 
 

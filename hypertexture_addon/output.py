@@ -6,6 +6,7 @@ are staged by the operators, which rename them only when a whole run has succeed
 """
 import os
 import tempfile
+import uuid
 
 import bpy
 import numpy as np
@@ -16,12 +17,20 @@ from ..core.output.png import write_png
 from ..core.output.vdb import write as vdb_write
 
 
+# Unsaved files' outputs of this Blender session stay apart from other sessions' (whose
+# scenes may have the same name), so one never overwrites another's bake.
+_SESSION = uuid.uuid4().hex[:8]
+
+
 def unsaved_folder():
-    """Where relative outputs of an unsaved file go: the Temporary Files folder of Blender's
-    preferences, else the system's. Not ``bpy.app.tempdir``: Blender deletes that session
-    folder when it quits, and a bake there would be lost with it."""
+    """Where relative outputs of an unsaved file go: a folder of this session and scene in
+    the Temporary Files folder of Blender's preferences, else the system's. Not
+    ``bpy.app.tempdir``: Blender deletes that session folder when it quits, and a bake there
+    would be lost with it."""
     pref = bpy.context.preferences.filepaths.temporary_directory
-    return bpy.path.abspath(pref) if pref else tempfile.gettempdir()
+    base = bpy.path.abspath(pref) if pref else tempfile.gettempdir()
+    scene = bpy.path.clean_name(bpy.context.scene.name) if bpy.context.scene else "scene"
+    return os.path.join(base, f"hypertexture-{_SESSION}-{scene}")
 
 
 def output_path(path, what):

@@ -120,6 +120,8 @@ def draw_settings(layout, ht):
     row.prop(ht, "bake_voxel_size")
     row.prop(ht, "bake_detail")
     box.prop(ht, "bake_lighting")
+    if ht.source != "VOLUME":
+        box.prop(ht, "hide_source")
     box.operator("hypertexture.bake_volume", icon="VOLUME_DATA")
     box.prop(ht, "animation_output")
     box.operator("hypertexture.render_animation", icon="RENDER_ANIMATION")

@@ -186,6 +186,10 @@ class _Static:
         name="Bake Detail", default=BAKE_PARAMS["detail"].default, min=BAKE_PARAMS["detail"].lo,
         max=BAKE_PARAMS["detail"].hi, description="Voxels per finest length when the voxel size is 0 "
                                                    "(2: twice as fine, 8 times the voxels)")
+    hide_source: BoolProperty(name="Hide Source in Renders", default=True,
+                              description="After a bake, hide the source objects from renders: the Volume "
+                                          "object takes their place, and a surface inside it would poke "
+                                          "through the hypertexture (they stay visible in the viewport)")
     animation_output: EnumProperty(name="Animation Output", default="IMAGES", items=[
         ("IMAGES", "Images", "Numbered images at the scene's output path (####)"),
         ("VOLUMES", "Volumes", "A numbered VDB sequence next to the VDB file, and a Volume object playing it"),

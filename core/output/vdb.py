@@ -10,6 +10,19 @@ from __future__ import annotations
 import numpy as np
 
 
+# OpenVDB refuses a linear transform whose determinant (voxel size cubed) is below about
+# 3e-15, so voxels smaller than this cannot be written.
+MIN_VOXEL = 1.5e-5
+
+
+def check_voxel(bg):
+    """Refuse, before the bake runs, a ``BakeGrid`` whose voxels OpenVDB cannot store."""
+    if not bg.voxel >= MIN_VOXEL:
+        raise ValueError(f"the bake's voxels ({bg.voxel:.3g} world units) are smaller than OpenVDB stores "
+                         f"({MIN_VOXEL:g}): the object is tiny in world units; scale it up (or the scene's "
+                         f"unit scale), or set a Bake Voxel Size of at least {MIN_VOXEL:g}")
+
+
 def write(vdb, path, bg, parts):
     """Write the slabs ``parts`` ((k0, {name: array (k, ny, nx[, 3])}), ``core.output.bake.slabs``)
     of the ``BakeGrid`` ``bg`` to ``path``; returns {name: active voxels}.

@@ -157,7 +157,11 @@ def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne,
     ht = bpy.context.scene.hypertexture
     ht.resolution = 32
     ht.vdb_path = str(tmp_path / "suzanne.vdb")
+    assert not suzanne.hide_render
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+    # The Volume object takes the source's place in renders (a surface inside it would poke
+    # through); the viewport still shows it.
+    assert suzanne.hide_render and not suzanne.hide_get()
     ob = bpy.data.objects["Hypertexture Volume"]
     vol = ob.data
     assert vol.grids.load()
@@ -389,6 +393,18 @@ def test_outputs_get_the_mode_new_files_get_and_unwritable_folders_are_refused_f
     assert "cannot write in /proc" in _error(bpy.ops.hypertexture.render_image)
 
 
+def test_a_tiny_object_bakes_or_says_why_before_the_bake(suzanne, fresh, tmp_path):
+    need_openvdb(fresh)
+    suzanne.scale = (1e-4, 1e-4, 1e-4)
+    bpy.context.view_layer.update()
+    ht = bpy.context.scene.hypertexture
+    ht.vdb_path, ht.resolution = str(tmp_path / "tiny.vdb"), 16
+    assert "smaller than OpenVDB stores" in _error(bpy.ops.hypertexture.bake_volume)
+    assert list(tmp_path.iterdir()) == []
+    ht.bake_voxel_size = 2e-5
+    assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+
+
 def test_an_image_too_large_is_refused_not_clamped(suzanne):
     ht = bpy.context.scene.hypertexture
     ht.width = ht.height = 20000
@@ -462,6 +478,10 @@ def test_default_vdb_path_of_an_unsaved_file_is_in_the_temporary_folder(suzanne,
     assert os.path.exists(expect) and not os.path.exists(tmp_path / "hypertexture.vdb")
     assert os.path.normpath(bpy.data.objects["Hypertexture Volume"].data.filepath) == os.path.normpath(expect)
     os.remove(expect)
+    os.rmdir(os.path.dirname(expect))
+    # Another scene's default bake (or another session's, whose folder has its own token) goes elsewhere.
+    bpy.context.scene.name = "Other Shot"
+    assert fresh.hypertexture_addon.output.unsaved_folder() != os.path.dirname(expect)
 
 
 def test_esc_during_the_field_build_stops_it(suzanne, fresh, monkeypatch):
