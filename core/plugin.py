@@ -10,6 +10,7 @@ in one place.
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -135,7 +136,7 @@ def check_value(p, v, key, where):
         return _vec3(v, key, where)
     if p.kind == "choice" and v not in p.choices:
         raise ValueError(f"{where}: '{key}' must be one of {', '.join(map(repr, p.choices))}, got {v!r}")
-    if p.kind == "path" and v is not None and not isinstance(v, str):
+    if p.kind == "path" and v is not None and not isinstance(v, (str, os.PathLike)):
         raise ValueError(f"{where}: '{key}' must be a file name, got {v!r}")
     return v
 

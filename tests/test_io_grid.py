@@ -178,3 +178,10 @@ def test_axis_lipschitz_bounds_the_trilinear_slope(rng):
         a, b = g.sample(p), g.sample(p + e)
         ok = ~np.isnan(a + b)
         assert np.all(np.abs(a - b)[ok] <= L[ax] * 0.37 + 1e-9)
+
+
+def test_a_missing_volume_file_is_named(tmp_path):
+    from core.scene import render
+    missing = tmp_path / "head.nhdr"
+    with pytest.raises(ValueError, match=f"volume file {missing} does not exist"):
+        render({"source": {"type": "volume", "path": str(missing), "threshold": 1.0}})

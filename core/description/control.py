@@ -14,9 +14,9 @@ signed distance s(p) in world units, positive on the side where its texture appl
                                                              ``python -m core field`` writes)
 
 ``"invert": true`` swaps the sides. A mesh clip may be open (a hairline drawn as a sheet):
-its side comes from the generalized winding number (see ``core.field.mesh``). Each shape is
-registered once in ``CLIP_SHAPES`` with how a scene editor's object becomes it
-(``from_object``, the Blender add-on's adapter); the command line's ``--clip TYPE:N,N,...``
+its side comes from the generalized winding number (see ``core.field.mesh``). Each shape
+also says how a scene editor's object becomes it (``from_object``, the Blender add-on's
+adapter, on plain data); the command line's ``--clip TYPE:N,N,...``
 takes an analytic shape's numbers in their declared order, ``--clip TYPE:FILE`` a file.
 
 Blending (4.2): a layer's weight is w = S((s + width/2) / width), S the quintic

@@ -1,4 +1,4 @@
-"""The scene description's schema: defaults, merging, and validation (see ``core.scene``).
+"""The scene description's schema: defaults, merging and validation (the keys: docs/scene-format.md).
 
 ``validate(scene, frame)`` fills the defaults, checks every part and resolves the textures
 (a preset with overrides, or a chain) into checked texture dicts: ``texture_resolved`` and
