@@ -31,7 +31,8 @@ def _parser():
     f = sub.add_parser("field", help="compute and summarise the distance field of a volume")
     f.add_argument("--volume", help=f"{io.NRRD} file; default: the built-in metaballs scene")
     f.add_argument("--threshold", type=float, help="object = voxels >= threshold (default 0.5 for the built-in scene)")
-    f.add_argument("--method", default="exact", help="the distance transform: " + ", ".join(METHODS) + " (default: exact)")
+    f.add_argument("--method", default="exact",
+                   help="the distance transform: " + ", ".join(METHODS) + " (default: exact)")
     f.add_argument("--band", type=float, help="exact only up to this world distance (faster)")
     f.add_argument("--isotropic", action="store_true", help="ignore the file's spacing; use unit voxels")
     f.add_argument("--unsigned", action="store_true", help="no negative distances inside")

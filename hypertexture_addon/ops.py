@@ -222,7 +222,6 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
         path = output.output_path(ht.output_path, "Output file") if ht.output_path else None
         if path:
             format_of(path, "image", f"Output file '{ht.output_path}'")
-        if path:
             output.make_folder(path, "Output file", self._made)
         name = ht.image_name or "Hypertexture"
 

@@ -241,7 +241,8 @@ def clip_syntax():
     forms = []
     for name, shape in CLIP_SHAPES.items():
         if shape.distance is not None:
-            forms.append(f"{name}:{','.join(k.upper() + ('(3)' if p.kind == 'vec3' else '') for k, p in shape.params.items())}")
+            names = (k.upper() + ("(3)" if p.kind == "vec3" else "") for k, p in shape.params.items())
+            forms.append(f"{name}:{','.join(names)}")
         elif _path_param(shape):
             forms.append(f"{name}:FILE")
     return forms
