@@ -9,5 +9,15 @@ from pathlib import Path
 from .field.grid import Grid
 
 __all__ = ["Grid"]
-# The extension's manifest holds the version; core ships inside it (and beside it in a checkout).
-__version__ = tomllib.loads((Path(__file__).resolve().parents[1] / "blender_manifest.toml").read_text())["version"]
+
+
+def _version():
+    """The extension's manifest holds the version; core ships inside the extension (and
+    beside the manifest in a checkout). A core copied out on its own has none."""
+    try:
+        return tomllib.loads((Path(__file__).resolve().parents[1] / "blender_manifest.toml").read_text())["version"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return None
+
+
+__version__ = _version()

@@ -33,3 +33,10 @@ def test_the_documented_defaults_are_the_declared_ones():
     ]
     missing = [w for w in want if w not in text]
     assert not missing, f"docs/scene-format.md does not state: {missing}"
+
+
+def test_the_version_is_the_manifests():
+    import tomllib
+    import core
+    manifest = tomllib.loads((PAGE.parents[1] / "blender_manifest.toml").read_text())
+    assert core.__version__ == manifest["version"]

@@ -52,6 +52,11 @@ def test_manifest_validates_and_the_zip_holds_only_the_extension(built_zip, ext)
     assert not any("numpy" in n for n in names)  # never bundle numpy
 
 
+def test_the_installed_core_reads_its_version_from_the_manifest(fresh):
+    import tomllib
+    assert fresh.core.__version__ == tomllib.loads((ROOT / "blender_manifest.toml").read_text())["version"]
+
+
 def test_register_unregister_register(fresh, installed):
     import addon_utils
     assert hasattr(bpy.types.Scene, "hypertexture") and hasattr(bpy.ops.hypertexture, "render_image")
