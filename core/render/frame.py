@@ -109,14 +109,15 @@ def later(progress, start):
     return lambda f: progress(start + (1.0 - start) * f)
 
 
-def medium(scene, frame=None, field=None, cache=None, light=None, progress=None):
+def medium(scene, frame=None, field=None, cache=None, light=None, progress=None, checked=None):
     """The ``Medium`` of ``scene`` at ``frame`` (building or reusing its field).
 
     ``progress(fraction)``, if given, follows the field's build over the first
     ``FIELD_SHARE`` (``Medium.done`` says whether one was built) and may raise to cancel.
+    ``checked``: ``validate(scene, frame)`` where the caller has it already.
     """
     cache = cache if cache is not None else FieldCache(capacity=4)
-    s = validate(scene, frame)
+    s = checked if checked is not None else validate(scene, frame)
     t0 = time.perf_counter()
     built = []
 
@@ -199,9 +200,9 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     so fields are built once per source, voxel size and band; ``progress(fraction)`` is
     called as rays finish and may raise ``Cancelled``.
     """
-    size = validate(scene, frame)["image"]
-    check_image_memory(size["width"], size["height"])
-    md = medium(scene, frame, field, cache, progress=progress)
+    checked = validate(scene, frame)
+    check_image_memory(checked["image"]["width"], checked["image"]["height"])
+    md = medium(scene, frame, field, cache, progress=progress, checked=checked)
     s, grid = md.s, md.field.grid
     m = s["march"]
     lo, hi = grid.bounds()
