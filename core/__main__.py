@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from .description.animation import frame_path, frames
+from .description.objects import SCENE_ONLY
 from .description.control import clip_syntax, parse_clip, two_sided
 from .description.schema import DEFAULT
 from .field import io, shapes
@@ -23,6 +24,32 @@ from .output.formats import FORMATS, extensions, format_of
 from .render.frame import render, render_frames
 from .texture import presets
 from .texture.operations import OPS
+
+
+class _Source(argparse.Action):
+    """--mesh / --volume: starts an object; the object options after it are its own."""
+
+    def __call__(self, parser, ns, value, option=None):
+        ns.objects = [*(getattr(ns, "objects", None) or []), {"kind": self.dest, "path": value}]
+
+
+class _Own(argparse.Action):
+    """An object option: the latest object's own, or every object's before the first."""
+
+    def __init__(self, *args, append=False, **kwargs):
+        self.append = append
+        super().__init__(*args, **kwargs)
+
+    def __call__(self, parser, ns, value, option=None):
+        objs = getattr(ns, "objects", None)
+        if not objs:
+            ns.shared = dict(getattr(ns, "shared", None) or {})
+        into = objs[-1] if objs else ns.shared
+        value = self.const if self.nargs == 0 else value
+        if self.append:
+            into[self.dest] = [*into.get(self.dest, []), value]
+        else:
+            into[self.dest] = value
 
 
 def _parser():
@@ -37,40 +64,50 @@ def _parser():
     f.add_argument("--isotropic", action="store_true", help="ignore the file's spacing; use unit voxels")
     f.add_argument("--unsigned", action="store_true", help="no negative distances inside")
     f.add_argument("--out", help="write the field as NRRD (written to a temporary name, then renamed)")
-    r = sub.add_parser("render", help="ray-march a hypertextured object to a PNG")
+    r = sub.add_parser("render", help="ray-march hypertextured objects to a PNG",
+                       epilog="Several objects: repeat --mesh or --volume; the object options after one (marked "
+                              "[object]) are that object's own, those before the first are every object's. "
+                              "For example: --mesh a.obj --preset fire --mesh b.obj --preset fur --at 3 0 0")
     r.add_argument("scene", nargs="?", help="scene description (JSON); default: the built-in scene")
-    src = r.add_mutually_exclusive_group()
-    src.add_argument("--mesh", help=f"mesh file ({io.MESH_FORMATS}; PLY needs trimesh)")
-    src.add_argument("--volume", help=f"volume file, {io.NRRD}, with --threshold")
-    r.add_argument("--up", choices=sorted(set(io.UP_AXES) | set(VOLUME_UP)),
+    obj = {"action": _Own, "default": None}
+    r.add_argument("--mesh", action=_Source, help=f"[object] a mesh file ({io.MESH_FORMATS}; PLY needs trimesh); "
+                                                   "repeat for several objects")
+    r.add_argument("--volume", action=_Source, help=f"[object] a volume file, {io.NRRD}, with --threshold")
+    r.add_argument("--name", **obj, help="[object] the object's name (default: its file's)")
+    r.add_argument("--at", **obj, type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="[object] move the object by X Y Z (after --scale)")
+    r.add_argument("--scale", **obj, type=float, help="[object] scale the object about the origin")
+    r.add_argument("--up", **obj, choices=sorted(set(io.UP_AXES) | set(VOLUME_UP)),
                    help="the file's up axis. Meshes: y or z (OBJ files are Y-up and turned Z-up as Blender's "
                         "importer does: default y; other formats z). Volumes: z, or -z for a scan whose head "
                         "lies at -z (turned 180 degrees about x)")
-    r.add_argument("--threshold", type=float, help="object = voxels >= threshold (with --volume)")
-    r.add_argument("--preset", help="texture preset: " + ", ".join(presets.names()))
-    r.add_argument("--param", action="append", default=[], metavar="OP.NAME=VALUE",
-                   help="override a preset parameter, repeatable: " + ", ".join(presets.shared()))
+    r.add_argument("--threshold", **obj, type=float, help="[object] object = voxels >= threshold (with --volume)")
+    r.add_argument("--preset", **obj, help="[object] texture preset: " + ", ".join(presets.names()))
+    r.add_argument("--param", action=_Own, append=True, metavar="OP.NAME=VALUE",
+                   help="[object] override a preset parameter, repeatable: " + ", ".join(presets.shared()))
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
     r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
     r.add_argument("--adaptive", type=float, metavar="TOLERANCE",
                    help="adaptive pixels: interpolate pixels whose marched neighbours differ by at most this "
                         "(RGBA, 0-1; 0.02 suits 1080p frames), march the rest")
-    r.add_argument("--clip", metavar="SURFACE",
-                   help="the texture applies on one side only: " + ", ".join(clip_syntax())
+    r.add_argument("--clip", **obj, metavar="SURFACE",
+                   help="[object] the texture applies on one side only: " + ", ".join(clip_syntax())
                    + " (plane: where n.p + offset >= 0; the others: inside)")
-    r.add_argument("--clip-mesh", metavar="FILE", help="the same as --clip mesh:FILE")
-    r.add_argument("--invert-clip", action="store_true", help="apply the texture on the other side instead")
-    r.add_argument("--other-preset", metavar="NAME",
-                   help="texture on the other side of the clip surface (default: the bare soft object)")
-    r.add_argument("--blend", type=float, metavar="WIDTH",
-                   help="blend the two sides over this width (world units; 0: a hard clip)")
+    r.add_argument("--clip-mesh", **obj, metavar="FILE", help="[object] the same as --clip mesh:FILE")
+    r.add_argument("--invert-clip", action=_Own, nargs=0, const=True,
+                   help="[object] apply the texture on the other side instead")
+    r.add_argument("--other-preset", **obj, metavar="NAME",
+                   help="[object] texture on the other side of the clip surface (default: the bare soft object)")
+    r.add_argument("--blend", **obj, type=float, metavar="WIDTH",
+                   help="[object] blend the two sides over this width (world units; 0: a hard clip)")
     r.add_argument("--frames", type=int, nargs=2, metavar=("START", "END"),
                    help="render frames START..END to OUT_0001.png, ... (numbered by frame)")
-    r.add_argument("--animate", action="append", default=[], metavar="PARAM=FROM:TO",
-                   help="animate a number linearly over --frames, e.g. warp.frequency=1:4 (a preset parameter, "
+    r.add_argument("--animate", action=_Own, append=True, metavar="PARAM=FROM:TO",
+                   help="[object] animate a number linearly over --frames, e.g. warp.frequency=1:4 (a preset parameter, "
                         "as --param names it), r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as "
                         "camera.position.0=4:6; repeatable")
+    r.set_defaults(objects=None, shared=None)
     r.add_argument("--out", required=True, help="output image: " + ", ".join(extensions("image", core_only=True))
                    + " (written to a temporary name, then renamed)")
     return p
@@ -145,7 +182,53 @@ def _track(text, start, end, scene):
             "interpolation": "linear"}
 
 
-def _render(args):
+def _options(shared, own):
+    """An object's options: every object's (before the first source), then its own."""
+    out = {**shared, **own}
+    for key in ("param", "animate"):
+        out[key] = [*shared.get(key, []), *own.get(key, [])]
+    return out
+
+
+def _apply(target, o, start=None, end=None):
+    """One object's options ``o`` onto ``target`` (a one-object scene, or an entry of
+    ``objects``); returns its animation tracks, their paths relative to ``target``."""
+    if o.get("kind"):
+        src = {"type": o["kind"], "path": o["path"]}
+        if o["kind"] == "volume":
+            if o.get("threshold") is None:
+                raise ValueError(f"--threshold is required with --volume ({o['path']})")
+            src["threshold"] = o["threshold"]
+        target["source"] = src
+    if any(o.get(k) is not None for k in ("up", "scale", "at")):
+        src = target.get("source")
+        if not isinstance(src, dict):
+            raise ValueError("--up, --scale and --at place a --mesh or --volume given before them")
+        for key, name in (("up", "up"), ("scale", "scale"), ("at", "translate")):
+            if o.get(key) is not None:
+                src[name] = o[key]
+    if o.get("name"):
+        target["name"] = o["name"]
+    if o.get("preset"):
+        target["texture"] = {"preset": o["preset"]}
+    for text in o["param"]:
+        _set_param(target, text)
+    if o.get("clip") and o.get("clip_mesh"):
+        raise ValueError("give one of --clip and --clip-mesh, not both")
+    clip = parse_clip(o["clip"]) if o.get("clip") else {"type": "mesh", "path": o["clip_mesh"]} \
+        if o.get("clip_mesh") else None
+    if clip is None and (o.get("other_preset") or o.get("blend") is not None or o.get("invert_clip")):
+        raise ValueError("--other-preset, --blend and --invert-clip need a --clip or --clip-mesh surface")
+    if clip is not None:
+        target["layers"] = two_sided(clip, {"preset": o["other_preset"]} if o.get("other_preset") else None,
+                                     o.get("blend") or 0.0, bool(o.get("invert_clip")))
+    if o["animate"] and start is None:
+        raise ValueError("--animate needs --frames START END")
+    return [_track(a, start, end, target) for a in o["animate"]]
+
+
+def _scene(args):
+    """The scene the command line describes: the scene file, then the options."""
     scene = {}
     if args.scene:
         try:
@@ -153,17 +236,22 @@ def _render(args):
                 scene = json.load(fh)
         except json.JSONDecodeError as e:
             raise ValueError(f"{args.scene}: not valid JSON ({e})") from None
-    if args.mesh:
-        scene["source"] = {"type": "mesh", "path": args.mesh, **({"up": args.up} if args.up else {})}
-    if args.volume:
-        if args.threshold is None:
-            raise ValueError("--threshold is required with --volume")
-        scene["source"] = {"type": "volume", "path": args.volume, "threshold": args.threshold,
-                           **({"up": args.up} if args.up else {})}
-    if args.preset:
-        scene["texture"] = {"preset": args.preset}
-    for text in args.param:
-        _set_param(scene, text)
+    shared, given = args.shared or {}, args.objects or []
+    start, end = args.frames if args.frames else (None, None)
+    tracks = []
+    if len(given) > 1 or (not given and "objects" in scene):
+        if given:
+            scene.pop("source", None)
+            scene["objects"] = [{} for _ in given]
+        for i, entry in enumerate(scene["objects"]):
+            if "texture" not in entry and "texture" in scene:
+                entry["texture"] = copy.deepcopy(scene["texture"])
+            own = _options(shared, given[i] if given else {})
+            tracks += [t if t["path"].split(".")[0] in SCENE_ONLY else {**t, "path": f"objects.{i}.{t['path']}"}
+                       for t in _apply(entry, own, start, end)]
+    else:
+        scene.pop("objects", None) if given else None
+        tracks = _apply(scene, _options(shared, given[0] if given else {}), start, end)
     if args.size:
         scene.setdefault("image", {}).update(width=args.size[0], height=args.size[1])
     if args.step is not None:
@@ -173,21 +261,15 @@ def _render(args):
     if args.adaptive is not None:
         march = scene.setdefault("march", {})
         march["adaptive"] = {**(march.get("adaptive") or {}), "tolerance": args.adaptive}
-    if args.clip and args.clip_mesh:
-        raise ValueError("give one of --clip and --clip-mesh, not both")
-    clip = parse_clip(args.clip) if args.clip else {"type": "mesh", "path": args.clip_mesh} if args.clip_mesh else None
-    if clip is None and (args.other_preset or args.blend is not None or args.invert_clip):
-        raise ValueError("--other-preset, --blend and --invert-clip need a --clip or --clip-mesh surface")
-    if clip is not None:
-        scene["layers"] = two_sided(clip, {"preset": args.other_preset} if args.other_preset else None,
-                                    args.blend or 0.0, args.invert_clip)
-    if args.animate and not args.frames:
-        raise ValueError("--animate needs --frames START END")
     if args.frames:
-        start, end = args.frames
         anim = scene.setdefault("animation", {})
         anim["frames"] = [start, end]
-        anim["tracks"] = list(anim.get("tracks", [])) + [_track(a, start, end, scene) for a in args.animate]
+        anim["tracks"] = list(anim.get("tracks", [])) + tracks
+    return scene
+
+
+def _render(args):
+    scene = _scene(args)
     write = FORMATS[format_of(args.out, "image", "--out", core_only=True)].write
     io.check_writable(args.out, "--out")
     t = time.perf_counter()

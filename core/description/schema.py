@@ -10,7 +10,7 @@ import copy
 
 import numpy as np
 
-from . import animation
+from . import animation, objects
 from ..field.sources import FIELD_RESOLUTION, check_source
 from ..plugin import Param, check
 from ..render.march import FOV
@@ -41,7 +41,7 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-KEYS = {"source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+KEYS = {"objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
         "march", "bake", "seed", "animation"}
 BAKE_PARAMS = {  # a baked volume's voxels (core.output.bake)
     "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),
@@ -136,18 +136,13 @@ def _validate_unit(unit):
                          f"side) or a length > 0 in world units, got {unit!r}")
 
 
-def _validate_settings(s):
+def _validate_view(s):
+    """The scene-wide settings: image, march, camera, light."""
     img = s["image"]
     for key, p in IMAGE_PARAMS.items():
         v = img.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or not p.lo <= v <= p.hi:
             raise ValueError(f"image.{key} must be a whole number from {p.lo} to {p.hi}, got {v!r}")
-    f = s["field"]
-    if "voxel_size" in f and not (float(f["voxel_size"]) > 0):
-        raise ValueError(f"field.voxel_size must be > 0, got {f['voxel_size']}")
-    res = FIELD_PARAMS["resolution"]
-    if "voxel_size" not in f and not (res.lo <= int(f.get("resolution", res.default)) <= res.hi):
-        raise ValueError(f"field.resolution must be from {res.lo} to {res.hi}, got {f.get('resolution')}")
     m = s["march"]
     if m.get("step") is not None and not float(m["step"]) > 0:
         raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
@@ -157,6 +152,24 @@ def _validate_settings(s):
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
     check_adaptive(m.get("adaptive"))
+    if s.get("camera") is not None:
+        _validate_camera(s["camera"])
+    if s.get("light") is not None:
+        _validate_light(s["light"])
+
+
+def _validate_object(s):
+    """An object's own settings: its source, texture unit, field and bake."""
+    check_source(s["source"])
+    _validate_unit(s.get("unit", "feature"))
+    f = s["field"]
+    if not isinstance(f, dict):
+        raise ValueError(f"field must be an object (resolution or voxel_size), got {f!r}")
+    if "voxel_size" in f and not (float(f["voxel_size"]) > 0):
+        raise ValueError(f"field.voxel_size must be > 0, got {f['voxel_size']}")
+    res = FIELD_PARAMS["resolution"]
+    if "voxel_size" not in f and not (res.lo <= int(f.get("resolution", res.default)) <= res.hi):
+        raise ValueError(f"field.resolution must be from {res.lo} to {res.hi}, got {f.get('resolution')}")
     b = s.get("bake", {})
     if not isinstance(b, dict) or set(b) - set(BAKE_PARAMS):
         raise ValueError(f"bake must be an object with keys {sorted(BAKE_PARAMS)}, got {b!r}")
@@ -168,24 +181,41 @@ def static(scene):
     return {k: v for k, v in scene.items() if k != "animation"}
 
 
+def _validate_objects(scene, frame):
+    """A scene of several objects: its scene-wide settings, then each object's scene
+    (``core.description.objects.split``) checked alone, errors naming the object."""
+    parts = objects.split(scene)
+    _validate_view(merge(DEFAULT, {k: v for k, v in static(scene).items() if k != "objects"}))
+    names, checked = [], []
+    for i, (name, own) in enumerate(parts):
+        try:
+            checked.append(validate(own, frame))
+        except ValueError as e:
+            raise ValueError(f"objects[{i}] ({name}): {e}") from None
+        names.append(name)
+    first = checked[0]
+    return {**{k: first[k] for k in ("image", "march", "seed") if k in first},
+            **{k: first.get(k) for k in ("camera", "light")}, "objects": checked, "names": names}
+
+
 def validate(scene, frame=None):
-    """Fill defaults and check a scene (at ``frame``, if animated); raises ValueError naming the bad field."""
+    """Fill defaults and check a scene (at ``frame``, if animated); raises ValueError naming the bad field.
+
+    A scene of several objects (``objects``) gives the scene-wide settings (image, march,
+    seed, camera, light) with ``objects``, each object's own checked scene, and ``names``."""
     if not isinstance(scene, dict):
         raise ValueError(f"a scene must be a JSON object (dict), got {type(scene).__name__}")
     unknown = set(scene) - KEYS
     if unknown:
         raise ValueError(f"unknown scene key(s) {sorted(unknown)}; known: {sorted(KEYS)}")
+    if objects.is_multi(scene):
+        return _validate_objects(scene, frame)
     if scene.get("animation"):
         start, _ = animation.validate_animation(scene["animation"], merge(DEFAULT, static(scene)))
         scene = animation.scene_at(merge(DEFAULT, scene), start if frame is None else frame)
     s = merge(DEFAULT, static(scene))
-    check_source(s["source"])
-    _validate_unit(s.get("unit", "feature"))
-    _validate_settings(s)
-    if s.get("camera") is not None:
-        _validate_camera(s["camera"])
-    if s.get("light") is not None:
-        _validate_light(s["light"])
+    _validate_view(s)
+    _validate_object(s)
     s["texture_resolved"] = resolve_texture(s["texture"])
     s["layers_resolved"] = _validate_layers(s.get("layers", []))
     return s

@@ -36,6 +36,10 @@ class FieldCache:
                 self._small.popitem(last=False)
         return self._small[key]
 
+    def reserve(self, entries):
+        """Hold at least ``entries`` (a scene of several objects keeps each one's field)."""
+        self.capacity = max(self.capacity, int(entries))
+
     def get(self, key, make):
         if key in self._items:
             self._items.move_to_end(key)

@@ -49,14 +49,19 @@ def _complete(name, source):
         raise ValueError(f"source type {name!r} needs a load function")
 
 
+# Where an object stands in a scene of several: scaled about the origin, then moved.
+PLACEMENT = {"scale": Param(1.0, 1e-6, 1e6, doc="a uniform scale about the origin"),
+             "translate": Param((0.0, 0.0, 0.0), kind="vec3", doc="a move (x, y, z), after the scale")}
+
 SOURCES = Registry("source type", complete=_complete)
 SOURCES.register("shape", SourceType(
-    {"name": Param("dodecahedron", kind="choice", choices=tuple(SHAPES))},
+    {"name": Param("dodecahedron", kind="choice", choices=tuple(SHAPES)), **PLACEMENT},
     lambda src: ("mesh", SHAPES[src.get("name", "dodecahedron")]()), doc="a built-in shape"))
 SOURCES.register("mesh", SourceType(
     {"path": Param(None, kind="path", doc=f"a mesh file ({io.MESH_FORMATS})"),
      "vertices": Param(None, kind="data"), "faces": Param(None, kind="data"),
-     "up": Param(None, kind="choice", choices=io.UP_AXES, doc="the file's up axis (OBJ: y, others: z)")},
+     "up": Param(None, kind="choice", choices=io.UP_AXES, doc="the file's up axis (OBJ: y, others: z)"),
+     **PLACEMENT},
     lambda src: ("mesh", io.mesh_arrays(src, "source")), _check_mesh, doc="a triangle mesh, open or closed"))
 SOURCES.register("volume", SourceType(
     {"path": Param(kind="path", doc=f"{io.NRRD}, or raw with 'raw': {{shape, dtype, spacing}}"),
@@ -65,7 +70,7 @@ SOURCES.register("volume", SourceType(
          ("z", "+Z", "The scan's head (or top) lies at +z"),
          ("-z", "-Z", "The scan's head lies at -z (slices from the crown down): turned 180 degrees about X"))),
      "isotropic": Param(False, kind="bool", doc="ignore the file's spacing: unit voxels"),
-     "raw": Param(None, kind="data", doc="a raw file's shape (z, y, x), dtype and spacing")},
+     "raw": Param(None, kind="data", doc="a raw file's shape (z, y, x), dtype and spacing"), **PLACEMENT},
     _load_volume, doc="a CT or voxel volume and its threshold"))
 
 
@@ -113,10 +118,23 @@ def _volume_feature_size(mask, spacing):
     return feature_size(np.count_nonzero(mask) * h[0] * h[1] * h[2], area)
 
 
+def place(kind, data, src):
+    """A loaded source scaled and moved as its ``scale`` and ``translate`` say."""
+    k = float(src.get("scale", 1.0))
+    t = np.asarray(src.get("translate", (0.0, 0.0, 0.0)), dtype=np.float64)
+    if k == 1.0 and not t.any():
+        return data
+    if kind == "mesh":
+        v, f = data
+        return np.asarray(v, dtype=np.float64) * k + t, f
+    return Grid(data.values, np.asarray(data.spacing) * k, np.asarray(data.origin) * k + t[::-1])
+
+
 def load_source(src):
     """(kind, payload, lo, hi, feature): ('mesh', (V, F)) or ('volume', Grid), the object's
     box, and its ``feature_size``."""
     kind, data = SOURCES[src["type"]].load(src)
+    data = place(kind, data, src)
     if kind == "mesh":
         v, f = check_mesh(*data)
         return kind, data, v.min(axis=0), v.max(axis=0), _mesh_feature_size(v, f)

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..description import objects
 from ..description.schema import validate
 from ..field.build import world_textures
 from ..field.grid import gradient
@@ -177,6 +178,7 @@ def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=Non
     evaluation a voxel instead of four (``_shade``). A scene mixing emissive and lit
     textures (fire over melt) bakes the marcher's own shaded colours instead.
     """
+    scene = objects.single(scene, "a bake")
     s = validate(scene, frame)
     texs = [s["texture_resolved"]] + s["layers_resolved"]
     emissive = is_emissive(texs[0])

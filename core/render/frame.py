@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..description import animation, control
+from ..description import animation, control, objects
 from ..description.schema import validate
 from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
 from ..field.cache import FieldCache, fingerprint
@@ -21,7 +21,8 @@ from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
 from ..texture.noise import pixel_jitter
 from ..texture.sampler import make_sampler, splits
-from .march import auto_camera, camera_rays, march, pixel_size, ray_box
+from .compose import march_media
+from .march import auto_camera, camera_rays, pixel_size
 from .pixels import auto_levels, check_adaptive, refine
 
 
@@ -116,6 +117,8 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
     ``FIELD_SHARE`` (``Medium.done`` says whether one was built) and may raise to cancel.
     ``checked``: ``validate(scene, frame)`` where the caller has it already.
     """
+    if objects.is_multi(scene):
+        scene, checked = objects.single(scene, "a medium"), None
     cache = cache if cache is not None else FieldCache(capacity=4)
     s = checked if checked is not None else validate(scene, frame)
     t0 = time.perf_counter()
@@ -192,36 +195,62 @@ def check_image_memory(width, height, available=None):
                          f"but {limit / (1 << 30):.1f} GiB is free to use: render it smaller")
 
 
+def media(scene, frame=None, field=None, cache=None, progress=None, checked=None):
+    """The ``Medium`` of every object of ``scene`` (``core.description.objects``): a list,
+    and whether building their fields took a share of ``progress`` (``Medium.done``).
+
+    Each object's field is its own (its box, voxel size, band and cache entry); the fields
+    built share the first ``FIELD_SHARE`` of the progress, an object after another."""
+    checked = checked if checked is not None else validate(scene, frame)
+    if not objects.is_multi(scene):
+        md = medium(scene, frame, field, cache, progress=progress, checked=checked)
+        return [md], md.done
+    if field is not None:
+        raise ValueError("a field given to render belongs to one object: a scene of several objects builds "
+                         "(or takes from the cache) each object's own")
+    parts = objects.split(scene)
+    cache = cache if cache is not None else FieldCache(capacity=4 * len(parts))
+    cache.reserve(4 * len(parts))
+    out = []
+    for k, ((_, own), s) in enumerate(zip(parts, checked["objects"])):
+        def share(x, k=k):  # medium reports FIELD_SHARE * its build's fraction
+            progress(FIELD_SHARE * (k + x / FIELD_SHARE) / len(parts))
+        out.append(medium(own, frame, None, cache, progress=share if progress is not None else None, checked=s))
+    return out, max(md.done for md in out)
+
+
+def _union(boxes):
+    return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+
+
 def render(scene, field=None, frame=None, cache=None, progress=None):
     """Render a scene dict (at ``frame``, if animated). Returns (rgba float32 (H, W, 4), info dict).
 
-    ``field``: an optional ``build_field`` result to reuse (same source and field settings,
-    built for at least this scene's reach); ``cache``: a ``FieldCache`` shared between calls,
-    so fields are built once per source, voxel size and band; ``progress(fraction)`` is
-    called as rays finish and may raise ``Cancelled``.
+    ``field``: an optional ``build_field`` result to reuse (a scene of one object; the same
+    source and field settings, built for at least this scene's reach); ``cache``: a
+    ``FieldCache`` shared between calls, so fields are built once per source, voxel size
+    and band; ``progress(fraction)`` is called as rays finish and may raise ``Cancelled``.
+    A scene of several objects marches them all at once (``core.render.compose``). ``info``
+    describes the first object at its top level, and every object in ``info["objects"]``.
     """
     checked = validate(scene, frame)
     check_image_memory(checked["image"]["width"], checked["image"]["height"])
-    md = medium(scene, frame, field, cache, progress=progress, checked=checked)
-    s, grid = md.s, md.field.grid
-    m = s["march"]
-    lo, hi = grid.bounds()
-    cam = s.get("camera") or auto_camera(*md.field.view)
-    W, H = s["image"]["width"], s["image"]["height"]
-    jit = pixel_jitter(W * H, int(s.get("seed", 0))) if m.get("jitter", True) else None
-    skip = md.skip if m.get("skip", True) else None
+    mds, done = media(scene, frame, field, cache, progress=progress, checked=checked)
+    m = checked["march"]
+    boxes = [md.field.grid.bounds() for md in mds]
+    cam = checked.get("camera") or auto_camera(*_union([md.field.view for md in mds]))
+    W, H = checked["image"]["width"], checked["image"]["height"]
+    jit = pixel_jitter(W * H, int(checked.get("seed", 0))) if m.get("jitter", True) else None
     eps = float(m.get("epsilon", 1e-3))
-    rest = later(progress, md.done)
+    rest = later(progress, done)
     stats = {"samples": 0, "skipped": 0, "steps": 0}
 
     def march_pixels(idx, share=(0.0, 1.0)):  # idx: flat pixel indices, or None for all
         a, b = share
         tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
         org, dirs = camera_rays(cam, W, H, idx)
-        tn, tf = ray_box(org, dirs, lo, hi)
-        rgba, st = march(org, dirs, tn, tf, md.sample, md.step, skip,
-                         None if jit is None else jit[slice(None) if idx is None else idx], eps, md.sigma,
-                         progress=tick)
+        rgba, st = march_media(org, dirs, mds, None if jit is None else jit[slice(None) if idx is None else idx],
+                               m.get("skip", True), eps, progress=tick)
         for key in stats:
             stats[key] += st[key]
         return rgba
@@ -230,13 +259,14 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     adaptive = check_adaptive(m.get("adaptive"))
     levels = 0
     if adaptive["tolerance"] > 0:
-        levels = adaptive["levels"] or auto_levels(finest_detail(md) / pixel_size(cam, H, lo, hi))
+        levels = adaptive["levels"] or max(auto_levels(finest_detail(md) / pixel_size(cam, H, *box))
+                                           for md, box in zip(mds, boxes))
     if levels:
         img, marched = refine(march_pixels, W, H, adaptive["tolerance"], levels)
     else:
         img, marched = march_pixels(None).reshape(H, W, 4), W * H
     t_march = time.perf_counter() - t1
-    bg = s["image"].get("background")
+    bg = checked["image"].get("background")
     if bg is not None:
         img = img.copy()
         img[..., :3] += (1.0 - img[..., 3:4]) * np.asarray(bg, dtype=np.float64)
@@ -244,11 +274,14 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     else:  # straight alpha for files
         a = img[..., 3:4]
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
-    info = {"field_seconds": md.t_field, "march_seconds": t_march, "samples": stats["samples"],
-            "skipped": stats["skipped"], "steps": stats["steps"], "pixels_marched": marched,
-            "adaptive_levels": levels, "grid": grid.shape,
-            "voxel_size": float(grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
-            "r_outer": md.r_outer, "max_displacement": md.amax, "camera": cam}
+    names = checked.get("names") or [objects.default_name(scene, 0)]
+    each = [{"name": name, "field_seconds": md.t_field, "grid": md.field.grid.shape,
+             "voxel_size": float(md.field.grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
+             "r_outer": md.r_outer, "max_displacement": md.amax} for name, md in zip(names, mds)]
+    info = {**each[0], "field_seconds": sum(md.t_field for md in mds), "march_seconds": t_march,
+            "samples": stats["samples"], "skipped": stats["skipped"], "steps": stats["steps"],
+            "pixels_marched": marched, "adaptive_levels": levels, "camera": cam, "objects": each}
+    del info["name"]
     return img.astype(np.float32), info
 
 
