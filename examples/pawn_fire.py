@@ -23,7 +23,8 @@ def args():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mesh", default=DEFAULT_PAWN, help="mesh file (OBJ)")
     ap.add_argument("--out", default="pawn_fire.png")
-    ap.add_argument("--vdb", default="pawn_fire.vdb", help="VDB file ('' to skip the bake)")
+    ap.add_argument("--vdb", default="pawn_fire.vdb",
+                    help="VDB file, one per object with its name added: pawn_fire_chess_pawn.vdb ('' to skip)")
     ap.add_argument("--size", type=int, default=320)
     ap.add_argument("--resolution", type=int, default=96)
     return ap.parse_args(argv)
@@ -50,11 +51,13 @@ def main():
         if ob.type == "MESH":
             bpy.data.objects.remove(ob)
     bpy.ops.wm.obj_import(filepath=os.path.abspath(a.mesh))
+    for ob in bpy.context.selected_objects:  # what the importer made: each gets its own settings
+        ob.hypertexture.enabled = True
+        ob.hypertexture.preset = "fire"
+        ob.hypertexture.resolution = a.resolution
     ht = bpy.context.scene.hypertexture
-    ht.preset = "fire"
     ht.camera = "AUTO"
     ht.width = ht.height = a.size
-    ht.resolution = a.resolution
     ht.output_path = os.path.abspath(a.out)
     if bpy.ops.hypertexture.render_image() != {"FINISHED"}:
         sys.exit(1)

@@ -1,7 +1,8 @@
 """From Blender data to core's scene description (plain dicts and NumPy arrays).
 
-``scene_dict(context)`` is the one place the properties map onto core: the operators
-render what it returns through ``core.scene``, exactly as the command line would.
+``scene_dict(context)`` is the one place the properties map onto core: every object with
+Hypertexture enabled, each with its own settings (``object_dict``), and the scene's. The
+operators render what it returns through ``core.scene``, exactly as the command line would.
 """
 import math
 
@@ -11,7 +12,6 @@ import numpy as np
 from ..core.description.control import CLIP_SHAPES, ClipObject
 from ..core.description.schema import BAKE_PARAMS
 from ..core.field import io
-from ..core.field.mesh.distance import combine
 from ..core.scene import DEFAULT, FieldCache, two_sided
 from ..core.texture import presets as _presets
 from ..core.texture.chain import TEXTURE_PARAMS
@@ -50,62 +50,68 @@ def _a(word):
     return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
-def selected_meshes(context, exclude=()):
-    """The selected objects' triangles (evaluated: modifiers applied, curves and text as
-    Blender renders them), combined (a union), with clear errors."""
-    objs = [o for o in context.selected_objects if o not in exclude]
-    if not objs:
-        if any(o in exclude for o in context.selected_objects):
-            raise ValueError(f"Only the clip object '{exclude[0].name}' is selected, and a clip object is "
-                             "never part of the source: select the mesh to texture too")
-        raise ValueError("No mesh selected: select one or more mesh objects (or use a volume file as the source)")
-    bad = [o for o in objs if o.type not in GEOMETRY]
-    if bad:
-        raise ValueError(f"'{bad[0].name}' is {_a(bad[0].type.lower())}, not a mesh: select objects with faces "
-                         "(meshes, curves with a bevel or an extrusion, text)")
-    dg = context.evaluated_depsgraph_get()
-    parts = []
-    for o in objs:
-        v, f = mesh_arrays(o, dg)
-        if len(f) == 0:
-            hint = " (give a curve a bevel depth or an extrusion)" if o.type == "CURVE" else ""
-            raise ValueError(f"'{o.name}' has no faces: hypertexture needs a surface{hint}")
-        parts.append((v, f))
-    return combine(parts) if len(parts) > 1 else parts[0]
+def hypertextured(scene):
+    """The scene's objects with Hypertexture enabled, by name (what renders and bakes,
+    whatever is selected, so a saved file renders the same anywhere)."""
+    return sorted((o for o in scene.objects if o.hypertexture.enabled), key=lambda o: o.name)
 
 
-def _source(context, ht):
+def object_mesh(obj, depsgraph):
+    """An object's evaluated triangles in world space, with clear errors."""
+    if obj.type not in GEOMETRY:
+        raise ValueError(f"'{obj.name}' is {_a(obj.type.lower())}, not a mesh: hypertexture takes objects with "
+                         "faces (meshes, curves with a bevel or an extrusion, text), or a volume file as the "
+                         "object's Source")
+    v, f = mesh_arrays(obj, depsgraph)
+    if len(f) == 0:
+        hint = " (give a curve a bevel depth or an extrusion)" if obj.type == "CURVE" else ""
+        raise ValueError(f"'{obj.name}' has no faces: hypertexture needs a surface{hint}")
+    return v, f
+
+
+def _placement(obj):
+    """A volume file's place: the object's location and uniform scale (core moves and
+    scales a scan; it does not turn one)."""
+    loc, rot, scale = obj.matrix_world.decompose()
+    k = float(scale[0])
+    if abs(rot.angle) > 1e-6 or not math.isclose(k, scale[1], rel_tol=1e-6) or not math.isclose(k, scale[2], rel_tol=1e-6):
+        raise ValueError(f"'{obj.name}' holds a volume file, which it can move and scale evenly but not turn or "
+                         "stretch: clear its rotation and give it one scale on all axes")
+    out = {}
+    if k != 1.0:
+        out["scale"] = k
+    if any(loc):
+        out["translate"] = [float(x) for x in loc]
+    return out
+
+
+def _source(context, obj, ht):
     if ht.source == "VOLUME":
         path = bpy.path.abspath(ht.volume_path)
         if not ht.volume_path:
-            raise ValueError("Volume source: set the volume file (NRRD, or raw with its shape)")
-        src = {"type": "volume", "path": path, "threshold": float(ht.threshold), "up": ht.volume_up}
+            raise ValueError(f"'{obj.name}': its Source is a volume file: set the file (NRRD, or raw with its shape)")
+        src = {"type": "volume", "path": path, "threshold": float(ht.threshold), "up": ht.volume_up,
+               **_placement(obj)}
         if not io.is_nrrd(path):
             if min(ht.raw_shape) < 1:
-                raise ValueError("A raw volume needs its shape (z, y, x): set Raw Shape, or use an NRRD file")
+                raise ValueError(f"'{obj.name}': a raw volume needs its shape (z, y, x): set Raw Shape, or use "
+                                 "an NRRD file")
             src["raw"] = {"shape": list(ht.raw_shape), "dtype": ht.raw_dtype, "spacing": list(ht.raw_spacing)}
         return src
-    v, f = selected_meshes(context, _clip_exclusion(ht))
+    v, f = object_mesh(obj, context.evaluated_depsgraph_get())
     return {"type": "mesh", "vertices": v, "faces": f}
 
 
-def _clip_exclusion(ht):
-    uses = CLIP_SHAPES[ht.clip_shape].needs_object and ht.clip_object is not None
-    return (ht.clip_object,) if uses else ()
+def source_objects(objs):
+    """Of the objects ``objs``, those whose surface is their source (a volume file's holder is not)."""
+    return [o for o in objs if o.hypertexture.source == "OBJECT"]
 
 
-def source_objects(context, ht):
-    """The objects whose surface is the source (none for a volume file)."""
-    if ht.source == "VOLUME":
-        return []
-    return [o for o in context.selected_objects if o not in _clip_exclusion(ht) and o.type in GEOMETRY]
-
-
-def hide_sources(objs, ht):
+def hide_sources(objs, settings):
     """After a bake: hide the source objects ``objs`` from renders (the Volume object takes
-    their place; a surface inside it would poke through the flames), if the settings say
-    so. Returns the names hidden."""
-    if not ht.hide_source:
+    their place; a surface inside it would poke through the flames), if the scene's
+    ``settings`` say so. Returns the names hidden."""
+    if not settings.hide_source:
         return []
     hidden = [o for o in objs if not o.hide_render]
     for o in hidden:
@@ -209,41 +215,56 @@ def _field(ht):
     return {"voxel_size": float(ht.voxel_size)} if ht.use_voxel_size else {"resolution": int(ht.resolution)}
 
 
-def scene_dict(context, ht=None):
-    """Core's scene description from the properties and the selection (at the current frame)."""
-    ht = ht or context.scene.hypertexture
-    s = {"source": _source(context, ht), "texture": texture(ht.preset, ht), "seed": int(ht.seed),
-         "field": _field(ht),
-         "image": {"width": int(ht.width), "height": int(ht.height),
-                   "background": None if ht.transparent else DEFAULT["image"]["background"]},
-         "march": {"skip": bool(ht.skip), "jitter": bool(ht.jitter)}}
+def object_dict(context, obj):
+    """One object of core's scene from its own settings (``Object.hypertexture``)."""
+    ht = obj.hypertexture
+    if ht.clip_object == obj and CLIP_SHAPES[ht.clip_shape].needs_object:
+        raise ValueError(f"'{obj.name}' is its own clip object: clip it with another object (a plane, an empty)")
+    entry = {"name": obj.name, "source": _source(context, obj, ht), "texture": texture(ht.preset, ht),
+             "seed": int(ht.seed), "field": _field(ht)}
     if ht.texture_unit != "FEATURE":
-        s["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
-    if ht.step > 0:  # 0: the texture's own step
-        s["march"]["step_voxels"] = float(ht.step)
-    if ht.adaptive_tolerance > 0:
-        s["march"]["adaptive"] = {"tolerance": float(ht.adaptive_tolerance), "levels": int(ht.adaptive_levels)}
+        entry["unit"] = {"SIZE": "size", "WORLD": 1.0}[ht.texture_unit]
     if not ht.auto_radii:
-        s["r_inner"], s["r_outer"] = check_radii(ht.r_inner, ht.r_outer)
+        entry["r_inner"], entry["r_outer"] = check_radii(ht.r_inner, ht.r_outer)
     if clip_active(ht):
         # The panel's parameters belong to the main preset; the other side takes its preset as is.
         other = None if ht.other_preset == "NONE" else {"preset": ht.other_preset}
-        s["layers"] = two_sided(clip_surface(ht, context), other, ht.blend, ht.clip_invert)
-    cam = context.scene.camera
-    if ht.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
-        s["camera"] = camera_dict(cam, ht.width, ht.height)
-    sun = scene_sun(context)
-    if sun is not None:
-        s["light"] = {"direction": sun_direction(sun)}
+        entry["layers"] = two_sided(clip_surface(ht, context), other, ht.blend, ht.clip_invert)
     bake = {}
     if ht.bake_voxel_size > 0:
         bake["voxel_size"] = float(ht.bake_voxel_size)
     if ht.bake_detail != BAKE_PARAMS["detail"].default:
         bake["detail"] = float(ht.bake_detail)
-    if ht.bake_lighting.lower() != BAKE_PARAMS["lighting"].default:
-        bake["lighting"] = ht.bake_lighting.lower()
     if bake:
-        s["bake"] = bake
+        entry["bake"] = bake
+    return entry
+
+
+def scene_dict(context, objs=None):
+    """Core's scene description at the current frame: the scene's settings, and every
+    hypertextured object (or just ``objs``) with its own."""
+    settings = context.scene.hypertexture
+    objs = hypertextured(context.scene) if objs is None else objs
+    if not objs:
+        raise ValueError("No object has Hypertexture: pick an object and tick Hypertexture in the sidebar's "
+                         "Hypertexture tab (or press Enable on Selected)")
+    s = {"objects": [object_dict(context, o) for o in objs],
+         "image": {"width": int(settings.width), "height": int(settings.height),
+                   "background": None if settings.transparent else DEFAULT["image"]["background"]},
+         "march": {"skip": bool(settings.skip), "jitter": bool(settings.jitter)}}
+    if settings.step > 0:  # 0: the texture's own step
+        s["march"]["step_voxels"] = float(settings.step)
+    if settings.adaptive_tolerance > 0:
+        s["march"]["adaptive"] = {"tolerance": float(settings.adaptive_tolerance),
+                                  "levels": int(settings.adaptive_levels)}
+    cam = context.scene.camera
+    if settings.camera == "SCENE" and cam is not None and cam.type == "CAMERA":
+        s["camera"] = camera_dict(cam, settings.width, settings.height)
+    sun = scene_sun(context)
+    if sun is not None:
+        s["light"] = {"direction": sun_direction(sun)}
+    if settings.bake_lighting.lower() != BAKE_PARAMS["lighting"].default:
+        s["bake"] = {"lighting": settings.bake_lighting.lower()}
     return s
 
 

@@ -13,12 +13,12 @@ import threading
 import bpy
 import numpy as np
 
-from . import bridge, output
+from . import bridge, output, props
 from ..core.output.bake import prepare, slabs
 from ..core.output.formats import FORMATS, format_of
 from ..core.output.vdb import check_voxel
 from ..core.render.frame import later
-from ..core.scene import Cancelled, frame_path, render
+from ..core.scene import Cancelled, frame_path, objects, render
 
 
 class _Job:
@@ -211,14 +211,14 @@ def _show(context, img):
 
 
 class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
-    """Render the selected meshes (or the volume file) with hypertexture into an image"""
+    """Render every hypertextured object of the scene into one image"""
     bl_idname = "hypertexture.render_image"
     bl_label = "Render Hypertexture Image"
     bl_options = {"REGISTER", "UNDO"}
 
     def plan(self, context):
         ht = context.scene.hypertexture
-        scene = bridge.scene_dict(context, ht)
+        scene = bridge.scene_dict(context)
         path = output.output_path(ht.output_path, "Output file") if ht.output_path else None
         if path:
             format_of(path, "image", f"Output file '{ht.output_path}'")
@@ -246,40 +246,74 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
         return work, finish
 
 
+def _targets(context, only_active):
+    """The hypertextured objects a bake or animation takes: all, or the active one."""
+    objs = bridge.hypertextured(context.scene)
+    if not only_active:
+        return objs
+    obj = context.active_object
+    if obj is None or not obj.hypertexture.enabled:
+        raise ValueError("The active object has no Hypertexture: tick Hypertexture on it, or bake them all")
+    return [obj]
+
+
+def _volumes(context, objs, paths, glows, sequence=None):
+    """A Volume object per hypertextured object, named after it, reading its file(s)."""
+    return [output.volume_object(context, output.volume_name(o.name), p, g, sequence=sequence)
+            for o, p, g in zip(objs, paths, glows)]
+
+
 class HYPERTEXTURE_OT_bake_volume(_Runner, bpy.types.Operator):
-    """Bake the hypertexture to an OpenVDB file (density, color) and a Volume object that renders it"""
+    """Bake each hypertextured object to its own OpenVDB file (density, color) and a Volume object named after it"""
     bl_idname = "hypertexture.bake_volume"
-    bl_label = "Bake Hypertexture Volume"
+    bl_label = "Bake Hypertexture Volumes"
     bl_options = {"REGISTER", "UNDO"}
+
+    only_active: bpy.props.BoolProperty(
+        name="Active Object Only", default=False,
+        description="Bake only the active object; the other objects' volumes stay as they are")
 
     def plan(self, context):
         ht = context.scene.hypertexture
-        scene = bridge.scene_dict(context, ht)
-        sources = bridge.source_objects(context, ht)
-        path = output.output_path(ht.vdb_path, "VDB file")
-        format_of(path, "volume", f"VDB file '{ht.vdb_path}'")
-        output.make_folder(path, "VDB file", self._made)
+        objs = _targets(context, self.only_active)
+        scene = bridge.scene_dict(context, objs)
+        base = output.output_path(ht.vdb_path, "VDB file")
+        format_of(base, "volume", f"VDB file '{ht.vdb_path}'")
+        paths = [output.object_file(base, o.name) for o in objs]
+        output.make_folder(paths[0], "VDB file", self._made)
         output.openvdb()  # fail now, not after the work, if this Blender has none
+        parts = [own for _, own in objects(scene)]
 
         def work(job):
-            job.progress(0.0, "baking")
-            return _bake_to(path, scene, job.progress)
+            staged = []
+            try:
+                for i, (path, own) in enumerate(zip(paths, parts)):
+                    def step(x, i=i):
+                        job.progress((i + x) / len(parts), f"baking {objs[i].name}")
+                    staged.append(_bake_to(path, own, step))
+            except BaseException:
+                for tmp, _, _ in staged:
+                    os.remove(tmp)
+                raise
+            return staged
 
-        def finish(context, result):
-            tmp, bk, active = result
-            os.replace(tmp, path)
-            obj = output.volume_object(context, "Hypertexture Volume", path, bk.glows)
-            hidden = bridge.hide_sources(sources, ht)
-            bg = bk.grid
-            nz, ny, nx = bg.shape
-            return (f"Hypertexture: baked {nx} x {ny} x {nz} voxels of {bg.voxel:.4g} ({active['density']:,} "
-                    f"active) to {path} (object '{obj.name}')"
+        def finish(context, staged):
+            for path, (tmp, _, _) in zip(paths, staged):
+                os.replace(tmp, path)
+            made = _volumes(context, objs, paths, [bk.glows for _, bk, _ in staged])
+            hidden = bridge.hide_sources(bridge.source_objects(objs), ht)
+            lines = []
+            for obj, path, (_, bk, active) in zip(made, paths, staged):
+                nz, ny, nx = bk.grid.shape
+                lines.append(f"'{obj.name}' {nx} x {ny} x {nz} voxels of {bk.grid.voxel:.4g} "
+                             f"({active['density']:,} active) in {path}")
+            return ("Hypertexture: baked " + "; ".join(lines)
                     + (f"; hidden from renders: {', '.join(hidden)}" if hidden else ""))
         return work, finish
 
 
 class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
-    """Render the scene's frame range with hypertexture: numbered images (####) or a VDB sequence"""
+    """Render the scene's frame range with hypertexture: numbered images (####) or a VDB sequence per object"""
     bl_idname = "hypertexture.render_animation"
     bl_label = "Render Hypertexture Animation"
     bl_options = {"REGISTER", "UNDO"}
@@ -289,13 +323,14 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         ht = sc.hypertexture
         frames = list(range(sc.frame_start, sc.frame_end + 1, max(1, sc.frame_step)))
         volumes = ht.animation_output == "VOLUMES"
-        sources = bridge.source_objects(context, ht)
+        objs = _targets(context, False)
         if volumes:
             base = output.output_path(ht.vdb_path, "VDB file")
             vdb = FORMATS["vdb"].extensions[0]
             base = base if base.lower().endswith(vdb) else base + vdb
-            paths = [frame_path(base, f) for f in frames]
-            output.make_folder(paths[0], "VDB file", self._made)
+            firsts = [output.object_file(base, o.name) for o in objs]
+            paths = [[frame_path(p, f) for p in firsts] for f in frames]  # per frame, per object
+            output.make_folder(firsts[0], "VDB file", self._made)
         else:
             fmt = sc.render.image_settings.file_format
             if fmt not in ("PNG", "OPEN_EXR"):
@@ -309,20 +344,22 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
         try:
             for f in frames:
                 sc.frame_set(f)
-                scenes.append(bridge.scene_dict(context, ht))
+                scenes.append(bridge.scene_dict(context, objs))
         finally:
             sc.frame_set(current)
 
         def work(job):
-            done, glows = [], []
+            done, glows = [], [False] * len(objs)
             try:
                 for i, (f, scene) in enumerate(zip(frames, scenes)):
                     def step(x, i=i, f=f):
                         job.progress((i + x) / len(frames), f"frame {f}")
                     if volumes:
-                        tmp, bk, _ = _bake_to(paths[i], scene, step)
-                        done.append(tmp)
-                        glows.append(bk.glows)
+                        parts = [own for _, own in objects(scene)]
+                        for k, (path, own) in enumerate(zip(paths[i], parts)):
+                            tmp, bk, _ = _bake_to(path, own, lambda x, k=k: step((k + x) / len(parts)))
+                            done.append(tmp)
+                            glows[k] = glows[k] or bk.glows
                     else:
                         done.append(render(scene, cache=bridge.CACHE, progress=step)[0])
             except BaseException:
@@ -330,23 +367,81 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                     if isinstance(t, str) and os.path.exists(t):
                         os.remove(t)
                 raise
-            return done, any(glows)
+            return done, glows
 
         def finish(context, result):
             result, glows = result
-            for p, item in zip(paths, result):
+            flat = [p for row in paths for p in row] if volumes else paths
+            for p, item in zip(flat, result):
                 if volumes:
                     os.replace(item, p)
                 else:
                     output.write_image(p, item)
             hidden = []
             if volumes:
-                output.volume_object(context, "Hypertexture Volume", paths[0], glows,
-                                     sequence=(frames[0], len(frames)))
-                hidden = bridge.hide_sources(sources, ht)
-            return (f"Hypertexture: {len(frames)} frames written ({paths[0]} ... {paths[-1]})"
+                _volumes(context, objs, paths[0], glows, sequence=(frames[0], len(frames)))
+                hidden = bridge.hide_sources(bridge.source_objects(objs), ht)
+            return (f"Hypertexture: {len(frames)} frames written ({flat[0]} ... {flat[-1]})"
                     + (f"; hidden from renders: {', '.join(hidden)}" if hidden else ""))
         return work, finish
 
 
-CLASSES = (HYPERTEXTURE_OT_render_image, HYPERTEXTURE_OT_bake_volume, HYPERTEXTURE_OT_render_animation)
+class HYPERTEXTURE_OT_enable_selected(bpy.types.Operator):
+    """Give every selected object with faces Hypertexture (each with its own settings)"""
+    bl_idname = "hypertexture.enable_selected"
+    bl_label = "Enable on Selected"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        objs = [o for o in context.selected_objects if o.type in bridge.GEOMETRY]
+        if not objs:
+            self.report({"ERROR"}, "No object with faces selected: select meshes, curves with a bevel or text")
+            return {"CANCELLED"}
+        for o in objs:
+            o.hypertexture.enabled = True
+        self.report({"INFO"}, f"Hypertexture on {', '.join(o.name for o in objs)}")
+        return {"FINISHED"}
+
+
+class HYPERTEXTURE_OT_activate(bpy.types.Operator):
+    """Make this object the active one, to show and edit its Hypertexture settings"""
+    bl_idname = "hypertexture.activate"
+    bl_label = "Show Object's Settings"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: bpy.props.StringProperty()
+
+    def execute(self, context):
+        obj = context.scene.objects.get(self.name)
+        if obj is None:
+            self.report({"ERROR"}, f"No object '{self.name}' in this scene")
+            return {"CANCELLED"}
+        for o in context.selected_objects:
+            o.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        return {"FINISHED"}
+
+
+class HYPERTEXTURE_OT_apply_saved(bpy.types.Operator):
+    """Put the Hypertexture settings this file saved for its selection onto the selected objects"""
+    bl_idname = "hypertexture.apply_saved"
+    bl_label = "Apply Saved Settings"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        look = props.saved_look(context.scene.hypertexture)
+        objs = [o for o in context.selected_objects if o.type in bridge.GEOMETRY]
+        if not look or not objs:
+            self.report({"ERROR"}, "Select the objects the saved settings were for" if look
+                        else "This file has no saved settings to apply")
+            return {"CANCELLED"}
+        for o in objs:
+            props.apply_look(o, look)
+        props.forget_look(context.scene.hypertexture)
+        self.report({"INFO"}, f"Saved Hypertexture settings on {', '.join(o.name for o in objs)}")
+        return {"FINISHED"}
+
+
+CLASSES = (HYPERTEXTURE_OT_render_image, HYPERTEXTURE_OT_bake_volume, HYPERTEXTURE_OT_render_animation,
+           HYPERTEXTURE_OT_enable_selected, HYPERTEXTURE_OT_activate, HYPERTEXTURE_OT_apply_saved)

@@ -45,6 +45,17 @@ def output_path(path, what):
     return os.path.normpath(path)
 
 
+def object_file(base, name):
+    """An object's own file beside ``base``: hypertexture.vdb -> hypertexture_Suzanne.vdb."""
+    stem, ext = os.path.splitext(base)
+    return f"{stem}_{bpy.path.clean_name(name)}{ext}"
+
+
+def volume_name(name):
+    """The Volume object (and its data) that holds object ``name``'s bake."""
+    return f"{name} Hypertexture"
+
+
 def make_folder(path, what, made):
     """Create ``path``'s folder if it is missing, as Blender's renders do; the folders made
     are appended to ``made`` (deepest first) so a failed run can take them back

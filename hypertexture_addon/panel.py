@@ -1,7 +1,8 @@
 """The 3D View sidebar panel ("Hypertexture" tab) and the user presets menu.
 
 ``draw_settings`` lays the panel out on any layout-like object, so tests can record which
-properties it shows for every preset. Its texture rows, clip rows and the values a user
+properties it shows for every preset: the scene's hypertextured objects, the active
+object's own settings (``Object.hypertexture``), then the scene's (``Scene.hypertexture``). Its texture rows, clip rows and the values a user
 preset saves come from core's registries, as the properties do (``props``).
 """
 import bpy
@@ -12,8 +13,8 @@ from ..core.description.control import CLIP_SHAPES
 from ..core.field import io
 from ..core.texture import presets as _presets
 from ..core.texture.operations import OPS
-from .bridge import clip_active
-from .props import owner
+from .bridge import clip_active, hypertextured
+from .props import owner, saved_look
 
 PRESET_DIR = "hypertexture"
 
@@ -25,7 +26,7 @@ def preset_values():
     ops = [f"ops.{name}.{key}" for name, op in OPS.items() for key in op.shared]
     clips = [f"clips.{name}.{key}" for name, shape in CLIP_SHAPES.items() for key in shape.user]
     return (["preset", *ops, "opacity", "seed", "texture_unit", "auto_radii", "r_inner", "r_outer",
-             "clip_shape", *clips, "clip_invert", "other_preset", "blend", "step"])
+             "clip_shape", *clips, "clip_invert", "other_preset", "blend"])
 
 
 class HYPERTEXTURE_MT_presets(Menu):
@@ -36,11 +37,11 @@ class HYPERTEXTURE_MT_presets(Menu):
 
 
 class HYPERTEXTURE_OT_preset_add(AddPresetBase, Operator):
-    """Save the texture settings as a preset of your own (or remove one)"""
+    """Save the active object's texture settings as a preset of your own (or remove one)"""
     bl_idname = "hypertexture.preset_add"
     bl_label = "Add Hypertexture Preset"
     preset_menu = "HYPERTEXTURE_MT_presets"
-    preset_defines = ["ht = bpy.context.scene.hypertexture"]
+    preset_defines = ["ht = bpy.context.object.hypertexture"]
     preset_subdir = PRESET_DIR
 
     @property
@@ -48,8 +49,31 @@ class HYPERTEXTURE_OT_preset_add(AddPresetBase, Operator):
         return [f"ht.{k}" for k in preset_values()]
 
 
-def draw_settings(layout, ht):
-    """The panel's contents for settings ``ht``: source, texture, clipping, output."""
+def draw_objects(layout, scene, active):
+    """The scene's hypertextured objects (a row each: on or off, its name to show its
+    settings, its preset), and the active object's switch."""
+    box = layout.box()
+    box.label(text="Objects", icon="OUTLINER_OB_GROUP_INSTANCE")
+    if saved_look(scene.hypertexture):
+        col = box.column()
+        col.alert = True
+        col.label(text="This file's settings were made for the selection,", icon="ERROR")
+        col.label(text="and nothing was selected when it was saved: select")
+        col.label(text="the objects they were for, then Apply Saved Settings")
+        col.operator("hypertexture.apply_saved", icon="PASTEDOWN")
+    for obj in hypertextured(scene):
+        row = box.row(align=True)
+        row.prop(obj.hypertexture, "enabled", text="")
+        row.operator("hypertexture.activate", text=obj.name, depress=obj == active,
+                     icon="VOLUME_DATA" if obj.hypertexture.source == "VOLUME" else "MESH_DATA").name = obj.name
+        row.label(text=obj.hypertexture.preset.replace("_", " ").title())
+    if active is not None:
+        box.prop(active.hypertexture, "enabled", text=f"Hypertexture on {active.name}")
+    box.operator("hypertexture.enable_selected", icon="ADD")
+
+
+def draw_look(layout, ht):
+    """An object's own settings ``ht``: source, texture, clipping."""
     box = layout.box()
     box.label(text="Source", icon="MESH_DATA")
     box.prop(ht, "source", text="")
@@ -97,34 +121,51 @@ def draw_settings(layout, ht):
         box.prop(ht, "other_preset")
 
     box = layout.box()
-    box.label(text="Output", icon="RENDER_STILL")
-    box.prop(ht, "camera")
-    row = box.row(align=True)
-    row.prop(ht, "width")
-    row.prop(ht, "height")
-    box.prop(ht, "step")
-    row = box.row(align=True)
-    row.prop(ht, "skip")
-    row.prop(ht, "jitter")
-    row.prop(ht, "transparent")
-    row = box.row(align=True)
-    row.prop(ht, "adaptive_tolerance")
-    sub = row.row(align=True)
-    sub.active = ht.adaptive_tolerance > 0
-    sub.prop(ht, "adaptive_levels")
-    box.prop(ht, "image_name")
-    box.prop(ht, "output_path")
-    box.operator("hypertexture.render_image", icon="RENDER_STILL")
-    box.prop(ht, "vdb_path")
+    box.label(text="Bake", icon="VOLUME_DATA")
     row = box.row(align=True)
     row.prop(ht, "bake_voxel_size")
     row.prop(ht, "bake_detail")
-    box.prop(ht, "bake_lighting")
-    if ht.source != "VOLUME":
-        box.prop(ht, "hide_source")
-    box.operator("hypertexture.bake_volume", icon="VOLUME_DATA")
-    box.prop(ht, "animation_output")
+
+
+def draw_output(layout, settings, active=None):
+    """The scene's settings: camera, image, march, outputs, and the operators."""
+    box = layout.box()
+    box.label(text="Output", icon="RENDER_STILL")
+    box.prop(settings, "camera")
+    row = box.row(align=True)
+    row.prop(settings, "width")
+    row.prop(settings, "height")
+    box.prop(settings, "step")
+    row = box.row(align=True)
+    row.prop(settings, "skip")
+    row.prop(settings, "jitter")
+    row.prop(settings, "transparent")
+    row = box.row(align=True)
+    row.prop(settings, "adaptive_tolerance")
+    sub = row.row(align=True)
+    sub.active = settings.adaptive_tolerance > 0
+    sub.prop(settings, "adaptive_levels")
+    box.prop(settings, "image_name")
+    box.prop(settings, "output_path")
+    box.operator("hypertexture.render_image", icon="RENDER_STILL")
+    box.prop(settings, "vdb_path")
+    box.prop(settings, "bake_lighting")
+    box.prop(settings, "hide_source")
+    row = box.row(align=True)
+    row.operator("hypertexture.bake_volume", icon="VOLUME_DATA")
+    if active is not None and active.hypertexture.enabled:
+        op = row.operator("hypertexture.bake_volume", text=f"Bake {active.name} Only")
+        op.only_active = True
+    box.prop(settings, "animation_output")
     box.operator("hypertexture.render_animation", icon="RENDER_ANIMATION")
+
+
+def draw_settings(layout, scene, active):
+    """The panel's contents: the objects, the active object's own settings, the scene's."""
+    draw_objects(layout, scene, active)
+    if active is not None and active.hypertexture.enabled:
+        draw_look(layout, active.hypertexture)
+    draw_output(layout, scene.hypertexture, active)
 
 
 class HYPERTEXTURE_PT_main(Panel):
@@ -135,7 +176,7 @@ class HYPERTEXTURE_PT_main(Panel):
     bl_category = "Hypertexture"
 
     def draw(self, context):
-        draw_settings(self.layout, context.scene.hypertexture)
+        draw_settings(self.layout, context.scene, context.active_object)
 
 
 CLASSES = (HYPERTEXTURE_MT_presets, HYPERTEXTURE_OT_preset_add, HYPERTEXTURE_PT_main)

@@ -1,4 +1,5 @@
-"""Settings: one PropertyGroup at ``bpy.types.Scene.hypertexture``, generated from core's registries.
+"""Settings: each object's own at ``Object.hypertexture`` (its source, texture, clip, field),
+the scene's at ``Scene.hypertexture`` (camera, image, march, outputs), generated from core's registries.
 
 Every number is an ordinary animatable property, so Blender keyframes drive it; the
 animation operator reads the properties frame by frame (``bridge.scene_dict``). What core's
@@ -7,7 +8,7 @@ preset registered in core before the add-on registers appears with no other chan
 
 * the preset menus, from ``core.texture.presets``;
 * each texture operation's shared parameters at ``ops.<op>.<param>`` (``warp.frequency`` is
-  ``scene.hypertexture.ops.warp.frequency``), with the label, range and slider range its
+  ``object.hypertexture.ops.warp.frequency``), with the label, range and slider range its
   ``Param`` declares; ``opacity`` from the texture's own declaration;
 * the clip shape menu from ``CLIP_SHAPES``, and each shape's user parameters at
   ``clips.<shape>.<param>``.
@@ -97,11 +98,17 @@ def _group(name, annotations):
     return type(name, (bpy.types.PropertyGroup,), {"__annotations__": annotations, "__module__": __name__})
 
 
-class _Static:
-    """The settings that are the add-on's own (not generated from a registry)."""
-    source: EnumProperty(name="Source", default="SELECTED", items=[
-        ("SELECTED", "Selected Meshes", "The selected mesh objects, evaluated (modifiers applied), in world space"),
-        ("VOLUME", "Volume File", f"A CT or voxel volume: {io.NRRD}, or raw with its shape and type"),
+class _Look:
+    """An object's own settings (``Object.hypertexture``) that are the add-on's own (not
+    generated from a registry): its source, field, texture unit, radii, seed, clip, bake voxels."""
+    enabled: BoolProperty(name="Hypertexture", default=False,
+                          description="Render and bake this object with hypertexture (every enabled object of "
+                                      "the scene, whatever is selected)")
+    source: EnumProperty(name="Source", default="OBJECT", items=[
+        ("OBJECT", "This Object", "The object's surface, evaluated (modifiers applied, curves and text as "
+                                  "Blender renders them), in world space"),
+        ("VOLUME", "Volume File", f"A CT or voxel volume ({io.NRRD}, or raw with its shape and type), moved and "
+                                  "scaled with this object (an empty, say)"),
     ])
     volume_path: StringProperty(name="Volume", subtype="FILE_PATH", options=_PATH_OPTIONS,
                                 description=f"{io.NRRD} or raw volume file")
@@ -138,6 +145,18 @@ class _Static:
     clip_invert: BoolProperty(name="Invert", default=False, description="Apply the texture on the other side")
     blend: FloatProperty(name="Blend Width", default=0.0, min=0.0, subtype="DISTANCE",
                          description="Blend the two sides over this width (0: a hard clip)")
+    bake_voxel_size: FloatProperty(
+        name="Bake Voxel Size", default=BAKE_PARAMS["voxel_size"].default, min=0.0, subtype="DISTANCE",
+        description="Voxel size of this object's baked volume; 0: from its texture (its finest length: fur "
+                    "strands, the top noise octave) and its field's voxels")
+    bake_detail: FloatProperty(
+        name="Bake Detail", default=BAKE_PARAMS["detail"].default, min=BAKE_PARAMS["detail"].lo,
+        max=BAKE_PARAMS["detail"].hi, description="Voxels per finest length when the voxel size is 0 "
+                                                   "(2: twice as fine, 8 times the voxels)")
+
+
+class _Scene:
+    """The scene-wide settings (``Scene.hypertexture``): camera, image, march, outputs."""
     # Rendering
     camera: EnumProperty(name="Camera", default="SCENE", items=[
         ("SCENE", "Scene Camera", "The scene's active camera (framed automatically if there is none)"),
@@ -170,22 +189,16 @@ class _Static:
                                 description=f"Also write the image here ({' or '.join(extensions('image'))}); "
                                             "empty: image datablock only")
     vdb_path: StringProperty(name="VDB File", subtype="FILE_PATH", default="//hypertexture.vdb",
-                             options=_PATH_OPTIONS, description="Where the baked volume goes; relative paths are relative to the .blend "
+                             options=_PATH_OPTIONS,
+                             description="Where baked volumes go, one per object with its name added "
+                                         "(hypertexture_Suzanne.vdb); relative paths are relative to the .blend "
                                          "file (or to the temporary folder while it is unsaved)")
-    bake_voxel_size: FloatProperty(
-        name="Bake Voxel Size", default=BAKE_PARAMS["voxel_size"].default, min=0.0, subtype="DISTANCE",
-        description="Voxel size of the baked volume; 0: from the texture (its finest length: fur strands, "
-                    "the top noise octave) and the field's voxels")
     bake_lighting: EnumProperty(name="Bake Lighting", default=BAKE_PARAMS["lighting"].default.upper(), items=[
         ("BAKED", "Baked", "Lit textures emit the add-on's own shading (the volume looks as the image does; "
                            "it still absorbs and shadows, but lamps do not light it)"),
         ("SCENE", "Scene Lamps", "Lit textures hold their albedo only and Cycles' lamps light them, as fog: "
                                  "physically lit, darker than the add-on's surface-like shading"),
     ])
-    bake_detail: FloatProperty(
-        name="Bake Detail", default=BAKE_PARAMS["detail"].default, min=BAKE_PARAMS["detail"].lo,
-        max=BAKE_PARAMS["detail"].hi, description="Voxels per finest length when the voxel size is 0 "
-                                                   "(2: twice as fine, 8 times the voxels)")
     hide_source: BoolProperty(name="Hide Source in Renders", default=True,
                               description="After a bake, hide the source objects from renders: the Volume "
                                           "object takes their place, and a surface inside it would poke "
@@ -220,26 +233,73 @@ def build():
             (n, shape.label or n.title(), shape.doc) for n, shape in CLIP_SHAPES.items()]),
         "clips": PointerProperty(type=clips_group),
     }
-    settings = _group("HypertextureSettings", {**_Static.__annotations__, **generated})
-    CLASSES[:] = [*ops.values(), ops_group, *clips.values(), clips_group, settings]
+    look = _group("HypertextureObjectSettings", {**_Look.__annotations__, **generated})
+    settings = _group("HypertextureSettings", dict(_Scene.__annotations__))
+    CLASSES[:] = [*ops.values(), ops_group, *clips.values(), clips_group, look, settings]
     return settings
+
+
+def saved_look(ht):
+    """Object settings a file saved on the scene before they moved onto objects (ID
+    properties the scene's group no longer declares), as plain values; parameters from
+    before the operations' groups (``frequency``) go to every operation sharing the name."""
+    look = set(CLASSES[-2].__annotations__)
+    out = {}
+    for key in ht.keys():
+        value = ht[key]
+        value = value.to_dict() if hasattr(value, "to_dict") else value
+        if key == "ops":
+            for name, values in value.items():
+                out.setdefault("ops", {}).setdefault(name, {}).update(values)
+        elif key in look:
+            out[key] = value
+        for name, op in OPS.items():
+            if key in op.shared:
+                out.setdefault("ops", {}).setdefault(name, {}).setdefault(key, value)
+    return out
+
+
+def apply_look(obj, look):
+    """``saved_look`` values onto ``obj``'s own settings, which are then enabled."""
+    for key, value in look.items():
+        obj.hypertexture[key] = value
+    obj.hypertexture.enabled = True
+
+
+def forget_look(ht):
+    for key in [k for k in ht.keys() if k in set(CLASSES[-2].__annotations__)
+                or any(k in op.shared for op in OPS.values())]:
+        del ht[key]
 
 
 @bpy.app.handlers.persistent
 def migrate(_file=None):
-    """Settings saved before the operations' parameters moved to ``ops.<op>.<param>``
-    (``hypertexture.frequency`` and the like, kept in the file as ID properties) onto every
-    operation that shares that name, so an older .blend opens with its look."""
+    """Files saved while the settings lived on the scene and the selection was the source:
+    the look goes onto the objects selected when the file was saved (the ones it was used
+    with), or, for a volume file, onto a new empty; those objects are enabled. Where none
+    was selected the saved settings wait, and the panel says to select the objects and
+    press Apply Saved Settings (``HYPERTEXTURE_OT_apply_saved``)."""
     for scene in bpy.data.scenes:
-        ht = scene.hypertexture
-        for key in [k for k in ht.keys() if any(k in op.shared for op in OPS.values())]:
-            for name, op in OPS.items():
-                if key in op.shared:
-                    setattr(getattr(ht.ops, name), key, ht[key])
-            del ht[key]
+        look = saved_look(scene.hypertexture)
+        if not look or any(o.hypertexture.enabled for o in scene.objects):
+            continue
+        if look.get("source") == 1:  # the volume file (the second item then as now)
+            empty = bpy.data.objects.new("Hypertexture Volume Source", None)
+            scene.collection.objects.link(empty)
+            targets = [empty]
+        else:
+            layer = scene.view_layers[0]
+            clip = look.get("clip_object")
+            targets = [o for o in scene.objects if o.select_get(view_layer=layer) and o != clip
+                       and o.type in {"MESH", "CURVE", "SURFACE", "FONT", "META"}]
+        if targets:
+            for obj in targets:
+                apply_look(obj, look)
+            forget_look(scene.hypertexture)
 
 
 def register():
+    bpy.types.Object.hypertexture = PointerProperty(type=CLASSES[-2])
     bpy.types.Scene.hypertexture = PointerProperty(type=CLASSES[-1])
     bpy.app.handlers.load_post.append(migrate)
 
@@ -248,3 +308,4 @@ def unregister():
     if migrate in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(migrate)
     del bpy.types.Scene.hypertexture
+    del bpy.types.Object.hypertexture

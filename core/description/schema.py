@@ -41,7 +41,7 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-KEYS = {"objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+KEYS = {"name", "objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
         "march", "bake", "seed", "animation"}
 BAKE_PARAMS = {  # a baked volume's voxels (core.output.bake)
     "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),

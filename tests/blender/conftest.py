@@ -90,9 +90,10 @@ def suzanne(fresh):
     bpy.ops.mesh.primitive_monkey_add(size=2.0)
     ob = bpy.context.active_object
     ob.select_set(True)
+    ob.hypertexture.enabled = True
+    ob.hypertexture.resolution = 40
     ht = bpy.context.scene.hypertexture
     ht.width = ht.height = 48
-    ht.resolution = 40
     return ob
 
 

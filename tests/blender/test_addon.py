@@ -100,9 +100,10 @@ def test_render_image_on_the_chess_pawn(fresh, tmp_path):
     bpy.ops.object.select_all(action="DESELECT")
     bpy.ops.wm.obj_import(filepath=str(PAWN))
     pawn = bpy.context.selected_objects[0]
+    pawn.hypertexture.enabled = True
     ht = bpy.context.scene.hypertexture
     ht.width = ht.height = 40
-    ht.resolution = 40
+    pawn.hypertexture.resolution = 40
     ht.camera = "AUTO"
     assert pawn.type == "MESH"
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
@@ -118,12 +119,15 @@ def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_doe
         pytest.skip(f"{PAWN} not found")
     bpy.ops.object.select_all(action="DESELECT")
     bpy.ops.wm.obj_import(filepath=str(PAWN))
+    pawn = bpy.context.selected_objects[0]
+    pawn.hypertexture.enabled = True
+    pawn.hypertexture.preset = preset
     ht = bpy.context.scene.hypertexture
-    ht.preset = preset
     ht.width = ht.height = 64
     ht.camera = "AUTO"
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
-    assert scene["texture"] == {"preset": preset} and "unit" not in scene and "r_outer" not in scene
+    (obj,) = scene["objects"]
+    assert obj["texture"] == {"preset": preset} and "unit" not in obj and "r_outer" not in obj
     assert "step_voxels" not in scene["march"] and "adaptive" not in scene["march"]
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     mine = image_array(bpy.data.images["Hypertexture"])
@@ -147,8 +151,7 @@ def test_fields_are_cached_until_the_mesh_or_its_matrix_changes(suzanne, fresh):
     cache = fresh.hypertexture_addon.bridge.CACHE
     bpy.ops.hypertexture.render_image()
     misses = cache.misses
-    ht = bpy.context.scene.hypertexture
-    ht.ops.warp.frequency = 6.0  # texture only: no new field
+    suzanne.hypertexture.ops.warp.frequency = 6.0  # texture only: no new field
     bpy.ops.hypertexture.render_image()
     assert cache.misses == misses
     suzanne.location.x += 0.5
@@ -160,14 +163,14 @@ def test_fields_are_cached_until_the_mesh_or_its_matrix_changes(suzanne, fresh):
 def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne, fresh, tmp_path):
     need_openvdb(fresh)
     ht = bpy.context.scene.hypertexture
-    ht.resolution = 32
+    suzanne.hypertexture.resolution = 32
     ht.vdb_path = str(tmp_path / "suzanne.vdb")
     assert not suzanne.hide_render
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
     # The Volume object takes the source's place in renders (a surface inside it would poke
     # through); the viewport still shows it.
     assert suzanne.hide_render and not suzanne.hide_get()
-    ob = bpy.data.objects["Hypertexture Volume"]
+    ob = bpy.data.objects["Suzanne Hypertexture"]
     vol = ob.data
     assert vol.grids.load()
     grids = {g.name: (g.data_type, g.channels) for g in vol.grids}
@@ -178,7 +181,7 @@ def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne,
     assert 0 < info["active"] < info["voxels"]  # sparse
     vdb = fresh.hypertexture_addon.output.openvdb()
     for name in grids:
-        back = vdb.read(str(tmp_path / "suzanne.vdb"), name)
+        back = vdb.read(str(tmp_path / "suzanne_Suzanne.vdb"), name)
         assert back.activeVoxelCount() == np.count_nonzero(baked[name].reshape(baked[name].shape[:3] + (-1,)).any(axis=3))
         arr = np.zeros(baked[name].shape[2::-1] + baked[name].shape[3:], np.float32)
         back.copyToArray(arr)
@@ -211,10 +214,11 @@ def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp
     sc.frame_start, sc.frame_end = 1, 2
     sc.render.filepath = str(tmp_path / "frame_####")
     sc.render.image_settings.file_format = "PNG"
-    ht.ops.warp.frequency = 2.0
-    ht.ops.warp.keyframe_insert("frequency", frame=1)
-    ht.ops.warp.frequency = 8.0
-    ht.ops.warp.keyframe_insert("frequency", frame=2)
+    warp = suzanne.hypertexture.ops.warp
+    warp.frequency = 2.0
+    warp.keyframe_insert("frequency", frame=1)
+    warp.frequency = 8.0
+    warp.keyframe_insert("frequency", frame=2)
     sc.frame_set(1)
     assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
     files = sorted(p.name for p in tmp_path.iterdir())
@@ -232,13 +236,13 @@ def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
     need_openvdb(fresh)
     sc = bpy.context.scene
     ht = sc.hypertexture
-    ht.resolution = 24
+    suzanne.hypertexture.resolution = 24
     sc.frame_start, sc.frame_end = 3, 4
     ht.animation_output = "VOLUMES"
     ht.vdb_path = str(tmp_path / "seq.vdb")
     assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq_0003.vdb", "seq_0004.vdb"]
-    vol = bpy.data.objects["Hypertexture Volume"].data
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq_Suzanne_0003.vdb", "seq_Suzanne_0004.vdb"]
+    vol = bpy.data.objects["Suzanne Hypertexture"].data
     assert vol.is_sequence and vol.frame_start == 3 and vol.frame_duration == 2
 
 
@@ -257,22 +261,27 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     cam.location, cam.rotation_euler = (0.0, -10.0, 0.0), (math.pi / 2, 0.0, 0.0)  # looks along +y
     cam.data.lens, cam.data.sensor_width, cam.data.sensor_fit = 50.0, 36.0, "AUTO"
     bpy.context.view_layer.update()
+    look = cube.hypertexture
+    look.enabled = True
+    look.preset = "noise"
+    look.ops.warp.frequency = 6.0        # differs from the preset's 8: sent
+    look.ops.warp.amplitude = 0.05       # the preset's own: not sent
+    look.seed = 3
+    look.resolution = 40
+    look.auto_radii = False
+    look.r_inner, look.r_outer = -0.1, 0.2
+    look.clip_object, look.clip_shape, look.clip_invert = empty, "sphere", True
+    look.other_preset, look.blend = "melt", 0.25
+    look.texture_unit = "WORLD"
+    look.bake_voxel_size = 0.125
     ht = bpy.context.scene.hypertexture
-    ht.preset = "noise"
-    ht.ops.warp.frequency = 6.0        # differs from the preset's 8: sent
-    ht.ops.warp.amplitude = 0.05       # the preset's own: not sent
-    ht.seed = 3
-    ht.resolution = 40
-    ht.auto_radii = False
-    ht.r_inner, ht.r_outer = -0.1, 0.2
     ht.width, ht.height = 60, 30
     ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
     ht.adaptive_tolerance, ht.adaptive_levels = 0.03, 3
-    ht.clip_object, ht.clip_shape, ht.clip_invert = empty, "sphere", True
-    ht.other_preset, ht.blend = "melt", 0.25
-    ht.texture_unit = "WORLD"
+    ht.bake_lighting = "SCENE"
     got = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
-    src = got.pop("source")
+    (obj,) = got.pop("objects")
+    src = obj.pop("source")
     assert src["type"] == "mesh" and len(src["faces"]) == 12
     corners = np.array([[x, y, z] for x in (0, 2) for y in (1, 3) for z in (2, 4)], dtype=float)
     np.testing.assert_allclose(np.unique(np.round(src["vertices"], 9), axis=0), corners, atol=1e-6)
@@ -283,18 +292,20 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     np.testing.assert_allclose(cam_d["position"], [0, -10, 0], atol=1e-6)
     np.testing.assert_allclose(np.subtract(cam_d["target"], cam_d["position"]), [0, 1, 0], atol=1e-6)
     np.testing.assert_allclose(cam_d["up"], [0, 0, 1], atol=1e-6)
-    (layer,) = got.pop("layers")
+    (layer,) = obj.pop("layers")
     assert layer["texture"] == {"preset": "melt"} and layer["blend"] == pytest.approx(0.25)
     clip = layer["clip"]
     # Invert on: the main texture outside the sphere, so the layer (melt) takes the inside.
     assert clip["type"] == "sphere" and clip["invert"] is False
     np.testing.assert_allclose(clip["center"], [0, 0, 1])
     assert clip["radius"] == pytest.approx(0.5)
-    assert got == {"texture": {"preset": "noise", "warp": {"frequency": 6.0}}, "seed": 3, "field": {"resolution": 40},
-                   "image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
+    assert obj == {"name": cube.name, "texture": {"preset": "noise", "warp": {"frequency": 6.0}}, "seed": 3,
+                   "field": {"resolution": 40}, "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2),
+                   "unit": 1.0, "bake": {"voxel_size": 0.125}}
+    assert got == {"image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
                    "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
                              "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
-                   "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2), "unit": 1.0}
+                   "bake": {"lighting": "scene"}}
 
 
 @pytest.mark.parametrize("shape", ["plane", "sphere", "box", "mesh"])
@@ -305,15 +316,14 @@ def test_clip_objects_texture_the_side_they_should(suzanne, fresh, shape, invert
     bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.6, 0.0, 0.0))
     clip_obj = bpy.context.active_object
     clip_obj.rotation_euler = (0.0, 0.0, 0.3)
-    suzanne.select_set(True)  # both selected: the clip object is never part of the source
-    ht = bpy.context.scene.hypertexture
+    ht = suzanne.hypertexture
     ht.clip_object, ht.clip_shape, ht.clip_invert = clip_obj, shape, invert
     ht.other_preset, ht.blend = "melt", 0.0
     bpy.context.view_layer.update()
-    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    (obj,) = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
     suzanne.data.calc_loop_triangles()
-    assert len(scene["source"]["faces"]) == len(suzanne.data.loop_triangles)
-    (layer,) = scene["layers"]
+    assert len(obj["source"]["faces"]) == len(suzanne.data.loop_triangles)  # the clip object is not a source
+    (layer,) = obj["layers"]
     assert layer["clip"]["type"] == shape
     core = fresh.core
     grid = core.field.grid.Grid(np.zeros((24, 24, 24), np.float32), (0.1, 0.1, 0.1), (-1.2, -1.2, -0.6))
@@ -348,52 +358,57 @@ def _error(op):
     return str(e.value)
 
 
-def test_no_mesh_selected(fresh):
+def test_no_object_with_hypertexture_says_what_to_do(fresh):
     bpy.ops.object.select_all(action="DESELECT")
-    assert "No mesh selected" in _error(bpy.ops.hypertexture.render_image)
+    bpy.data.objects["Cube"].select_set(True)  # selected, but not enabled: the selection decides nothing
+    assert "No object has Hypertexture: pick an object and tick Hypertexture" in _error(
+        bpy.ops.hypertexture.render_image)
 
 
 def test_a_non_mesh_object_is_named(fresh):
-    bpy.ops.object.select_all(action="DESELECT")
-    bpy.context.scene.camera.select_set(True)
+    bpy.context.scene.camera.hypertexture.enabled = True
     assert "'Camera' is a camera, not a mesh" in _error(bpy.ops.hypertexture.render_image)
 
 
-def test_an_empty_is_named_with_its_article_and_a_lone_clip_object_says_so(fresh):
-    bpy.ops.object.select_all(action="DESELECT")
+def test_an_empty_is_named_with_its_article_and_an_object_cannot_clip_itself(fresh):
     bpy.ops.object.empty_add()
+    bpy.context.active_object.hypertexture.enabled = True
     assert "'Empty' is an empty, not a mesh" in _error(bpy.ops.hypertexture.render_image)
-    bpy.ops.object.select_all(action="DESELECT")
+    bpy.context.active_object.hypertexture.enabled = False
     bpy.ops.mesh.primitive_plane_add()
-    bpy.context.scene.hypertexture.clip_object = bpy.context.active_object
-    assert "Only the clip object 'Plane' is selected" in _error(bpy.ops.hypertexture.render_image)
+    plane = bpy.context.active_object
+    plane.hypertexture.enabled = True
+    plane.hypertexture.clip_object = plane
+    assert "'Plane' is its own clip object" in _error(bpy.ops.hypertexture.render_image)
 
 
 def test_curves_and_text_with_faces_render_as_blender_evaluates_them(fresh, tmp_path):
     bpy.ops.object.select_all(action="DESELECT")
     bpy.ops.curve.primitive_bezier_circle_add(radius=1.0)
     curve = bpy.context.active_object
+    curve.hypertexture.enabled = True
     assert "has no faces" in _error(bpy.ops.hypertexture.render_image) and "bevel" in _error(
         bpy.ops.hypertexture.render_image)
     curve.data.bevel_depth = 0.2
     ht = bpy.context.scene.hypertexture
     ht.width = ht.height = 24
-    ht.resolution = 24
+    curve.hypertexture.resolution = 24
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
-    bpy.ops.object.select_all(action="DESELECT")
+    curve.hypertexture.enabled = False
     bpy.ops.object.text_add()
     bpy.context.active_object.data.extrude = 0.1
-    src = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["source"]
-    assert len(src["faces"]) > 100
+    bpy.context.active_object.hypertexture.enabled = True
+    (obj,) = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
+    assert len(obj["source"]["faces"]) > 100
 
 
 def test_outputs_get_the_mode_new_files_get_and_unwritable_folders_are_refused_first(suzanne, fresh, tmp_path):
     need_openvdb(fresh)
     ht = bpy.context.scene.hypertexture
     ht.vdb_path = str(tmp_path / "v.vdb")
-    ht.resolution = 16
+    suzanne.hypertexture.resolution = 16
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
-    assert (tmp_path / "v.vdb").stat().st_mode & 0o777 == fresh.core.field.io.new_file_mode()
+    assert (tmp_path / "v_Suzanne.vdb").stat().st_mode & 0o777 == fresh.core.field.io.new_file_mode()
     ht.output_path = "/proc/x.png"
     assert "cannot write in /proc" in _error(bpy.ops.hypertexture.render_image)
 
@@ -403,10 +418,10 @@ def test_a_tiny_object_bakes_or_says_why_before_the_bake(suzanne, fresh, tmp_pat
     suzanne.scale = (1e-4, 1e-4, 1e-4)
     bpy.context.view_layer.update()
     ht = bpy.context.scene.hypertexture
-    ht.vdb_path, ht.resolution = str(tmp_path / "tiny.vdb"), 16
+    ht.vdb_path, suzanne.hypertexture.resolution = str(tmp_path / "tiny.vdb"), 16
     assert "smaller than OpenVDB stores" in _error(bpy.ops.hypertexture.bake_volume)
     assert list(tmp_path.iterdir()) == []
-    ht.bake_voxel_size = 2e-5
+    suzanne.hypertexture.bake_voxel_size = 2e-5
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
 
 
@@ -422,12 +437,12 @@ def test_an_empty_mesh_is_refused(fresh):
     me = bpy.data.meshes.new("empty")
     ob = bpy.data.objects.new("Empty Mesh", me)
     bpy.context.scene.collection.objects.link(ob)
-    ob.select_set(True)
+    ob.hypertexture.enabled = True
     assert "'Empty Mesh' has no faces" in _error(bpy.ops.hypertexture.render_image)
 
 
 def test_too_fine_a_grid_says_how_much_memory(suzanne):
-    ht = bpy.context.scene.hypertexture
+    ht = suzanne.hypertexture
     ht.use_voxel_size = True
     ht.voxel_size = 0.001
     msg = _error(bpy.ops.hypertexture.render_image)
@@ -435,7 +450,7 @@ def test_too_fine_a_grid_says_how_much_memory(suzanne):
 
 
 def test_radii_out_of_order(suzanne):
-    ht = bpy.context.scene.hypertexture
+    ht = suzanne.hypertexture
     ht.auto_radii = False
     ht.r_inner, ht.r_outer = 0.3, 0.1
     assert "r_inner must be smaller than r_outer, got r_inner=0.3" in _error(bpy.ops.hypertexture.render_image)
@@ -475,13 +490,13 @@ def test_default_vdb_path_of_an_unsaved_file_is_in_the_temporary_folder(suzanne,
     assert bpy.data.filepath == ""
     monkeypatch.chdir(tmp_path)
     ht = bpy.context.scene.hypertexture
-    ht.resolution = 24
+    suzanne.hypertexture.resolution = 24
     assert ht.vdb_path == "//hypertexture.vdb"
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
-    expect = os.path.join(fresh.hypertexture_addon.output.unsaved_folder(), "hypertexture.vdb")
+    expect = os.path.join(fresh.hypertexture_addon.output.unsaved_folder(), "hypertexture_Suzanne.vdb")
     assert not os.path.normpath(expect).startswith(os.path.normpath(bpy.app.tempdir))  # deleted at quit
-    assert os.path.exists(expect) and not os.path.exists(tmp_path / "hypertexture.vdb")
-    assert os.path.normpath(bpy.data.objects["Hypertexture Volume"].data.filepath) == os.path.normpath(expect)
+    assert os.path.exists(expect) and not os.path.exists(tmp_path / "hypertexture_Suzanne.vdb")
+    assert os.path.normpath(bpy.data.objects["Suzanne Hypertexture"].data.filepath) == os.path.normpath(expect)
     os.remove(expect)
     os.rmdir(os.path.dirname(expect))
     # Another scene's default bake (or another session's, whose folder has its own token) goes elsewhere.
@@ -550,17 +565,19 @@ class Recorder:
 
 def test_panel_draws_every_preset_and_every_property_exists(fresh):
     panel = fresh.hypertexture_addon.panel
-    ht = bpy.context.scene.hypertexture
+    cube = bpy.data.objects["Cube"]
+    ht = cube.hypertexture
+    ht.enabled = True
     bpy.ops.mesh.primitive_plane_add()
     for clip in (None, bpy.context.active_object):
         ht.clip_object = clip
-        for source in ("SELECTED", "VOLUME"):
+        for source in ("OBJECT", "VOLUME"):
             ht.source = source
             ht.volume_path = "/data/head.raw"
             for name in fresh.core.texture.presets.names():
                 ht.preset = name
                 shown = []
-                panel.draw_settings(Recorder(shown), ht)
+                panel.draw_settings(Recorder(shown), bpy.context.scene, cube)
                 props = [(d, n) for d, n in shown if d != "op"]
                 ops = [n for d, n in shown if d == "op"]
                 for d, n in props:
@@ -571,17 +588,23 @@ def test_panel_draws_every_preset_and_every_property_exists(fresh):
                 for op in ops:
                     mod, fn = op.split(".")
                     assert hasattr(getattr(bpy.ops, mod), fn), op
+                assert (bpy.context.scene.hypertexture, "width") in props
+    # An object without Hypertexture shows its switch and the scene's settings, not a look.
+    shown = []
+    panel.draw_settings(Recorder(shown), bpy.context.scene, bpy.context.active_object)
+    assert (bpy.context.active_object.hypertexture, "enabled") in shown
+    assert not any(n == "preset" for _, n in shown)
     # And the registered panel's own draw(), with a real context.
     from types import SimpleNamespace
     cls = bpy.types.HYPERTEXTURE_PT_main
     assert cls.bl_category == "Hypertexture" and cls.bl_space_type == "VIEW_3D" and cls.bl_region_type == "UI"
     shown = []
     cls.draw(SimpleNamespace(layout=Recorder(shown)), bpy.context)
-    assert ("op", "hypertexture.render_image") in shown and len(shown) > 20
+    assert ("op", "hypertexture.render_image") in shown and len(shown) > 10
 
 
 def test_choosing_a_preset_loads_its_parameters_and_user_presets_round_trip(fresh, tmp_path):
-    ht = bpy.context.scene.hypertexture
+    ht = bpy.context.active_object.hypertexture  # the factory cube
     ht.preset = "fur"
     assert ht.ops.fur.curl == fresh.core.texture.presets.parameters("fur")["fur.curl"]
     ht.ops.fur.curl = 3.5
@@ -614,7 +637,10 @@ def test_a_plugin_registered_in_core_appears_in_the_add_on(throwaway, tmp_path):
     its declared label and ranges, a panel row for the preset that uses it, sent to core as
     an override and saved with user presets; the clip shape is in the menu, its own parameter
     a property and a panel row, its adapter places it at the clip object."""
-    ht = bpy.context.scene.hypertexture
+    bpy.ops.mesh.primitive_monkey_add(size=2.0)
+    monkey = bpy.context.active_object
+    ht = monkey.hypertexture
+    ht.enabled = True
     rna = ht.ops.ripple.bl_rna.properties["depth"]
     assert (rna.name, rna.hard_min, rna.hard_max, rna.soft_max) == ("Ripple Depth", 0.0, 1.0, pytest.approx(0.8))
     assert ht.ops.ripple.depth == pytest.approx(0.4)  # the value of the preset that sets it
@@ -626,15 +652,15 @@ def test_a_plugin_registered_in_core_appears_in_the_add_on(throwaway, tmp_path):
     ht.clip_shape, ht.clip_object = "slab", empty
     ht.clips.slab.width = 0.375
     shown = []
-    throwaway.hypertexture_addon.panel.draw_settings(Recorder(shown), ht)
+    throwaway.hypertexture_addon.panel.draw_settings(Recorder(shown), bpy.context.scene, monkey)
     assert (ht.ops.ripple, "depth") in shown and (ht.clips.slab, "width") in shown
-    bpy.ops.mesh.primitive_monkey_add(size=2.0)
+    bpy.context.view_layer.objects.active = monkey
     bpy.context.view_layer.update()
-    scene = throwaway.hypertexture_addon.bridge.scene_dict(bpy.context)
-    assert scene["texture"] == {"preset": "rippled", "ripple": {"depth": 0.75}}
-    clip = scene["layers"][0]["clip"]
+    (obj,) = throwaway.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
+    assert obj["texture"] == {"preset": "rippled", "ripple": {"depth": 0.75}}
+    clip = obj["layers"][0]["clip"]
     assert clip["type"] == "slab" and clip["height"] == pytest.approx(0.25) and clip["width"] == 0.375
-    ht.width = ht.height = 24
+    bpy.context.scene.hypertexture.width = bpy.context.scene.hypertexture.height = 24
     ht.resolution = 24
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     assert bpy.ops.hypertexture.preset_add(name="Ripples") == {"FINISHED"}
@@ -647,14 +673,87 @@ def test_a_plugin_registered_in_core_appears_in_the_add_on(throwaway, tmp_path):
     assert ht.ops.ripple.depth == 0.75 and ht.clips.slab.width == 0.375
 
 
-def test_settings_saved_before_the_operations_groups_open_with_their_values(fresh):
-    """Files from before ``ops.<op>.<param>`` hold ``hypertexture.frequency`` and the like as
-    ID properties; on load they move onto the operations that share the name."""
+def _saved_on_the_scene(ht):
+    """What a file saved by the scene-level versions holds: ID properties on the scene's group."""
+    items = bpy.data.objects["Cube"].hypertexture.bl_rna.properties["preset"].enum_items
+    ht["preset"] = [i.identifier for i in items].index("noise")
+    ht["ops"] = {"warp": {"frequency": 5.5}}
+    ht["curl"] = 2.0  # from before the operations' groups
+    ht["resolution"] = 33
+
+
+def test_settings_saved_on_the_scene_open_on_the_objects_selected_when_saved(fresh, tmp_path):
+    """Files from when the settings lived on the scene and the selection was the source: on
+    load the look moves onto the objects that were selected (the factory cube here), which
+    are then enabled, and renders as before."""
     ht = bpy.context.scene.hypertexture
-    ht["frequency"], ht["curl"] = 5.5, 2.0
+    _saved_on_the_scene(ht)
+    path = str(tmp_path / "old.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    cube = bpy.data.objects["Cube"]
+    look = cube.hypertexture
+    assert look.enabled and look.preset == "noise" and look.resolution == 33
+    assert look.ops.warp.frequency == pytest.approx(5.5) and look.ops.fur.curl == pytest.approx(2.0)
+    assert not any(k in bpy.context.scene.hypertexture.keys() for k in ("preset", "ops", "curl", "resolution"))
+    assert [o.name for o in fresh.hypertexture_addon.bridge.hypertextured(bpy.context.scene)] == ["Cube"]
+
+
+def test_saved_settings_without_a_saved_selection_wait_and_the_panel_says_what_to_do(fresh):
+    ht = bpy.context.scene.hypertexture
+    bpy.ops.object.select_all(action="DESELECT")
+    _saved_on_the_scene(ht)
     fresh.hypertexture_addon.props.migrate()
-    assert ht.ops.warp.frequency == pytest.approx(5.5) and ht.ops.fur.curl == pytest.approx(2.0)
-    assert "frequency" not in ht.keys() and "curl" not in ht.keys()
+    assert "preset" in ht.keys() and not bpy.data.objects["Cube"].hypertexture.enabled
+    shown = []
+    fresh.hypertexture_addon.panel.draw_settings(Recorder(shown), bpy.context.scene, None)
+    assert ("op", "hypertexture.apply_saved") in shown
+    assert "Select the objects" in _error(bpy.ops.hypertexture.apply_saved)
+    bpy.data.objects["Cube"].select_set(True)
+    assert bpy.ops.hypertexture.apply_saved() == {"FINISHED"}
+    look = bpy.data.objects["Cube"].hypertexture
+    assert look.enabled and look.preset == "noise" and look.ops.warp.frequency == pytest.approx(5.5)
+    assert "preset" not in ht.keys()
+
+
+def test_two_objects_each_with_its_own_look_render_together_and_bake_apart(fresh, tmp_path):
+    """The issue's case: fire on Suzanne, fur on a cube, one image; each object bakes to a
+    Volume object named after it, and baking one again leaves the other's alone."""
+    need_openvdb(fresh)
+    cube = bpy.data.objects["Cube"]
+    cube.location = (3.0, 0.0, 0.0)
+    bpy.ops.mesh.primitive_monkey_add(size=2.0, location=(-1.5, 0.0, 0.0))
+    monkey = bpy.context.active_object
+    for obj, preset in ((monkey, "fire"), (cube, "fur")):
+        obj.hypertexture.enabled = True
+        obj.hypertexture.preset = preset
+        obj.hypertexture.resolution = 24
+    bpy.ops.object.select_all(action="DESELECT")  # the selection decides nothing
+    ht = bpy.context.scene.hypertexture
+    ht.width, ht.height, ht.camera = 64, 32, "AUTO"
+    ht.vdb_path = str(tmp_path / "shot.vdb")
+    bpy.context.view_layer.update()
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    both = image_array(bpy.data.images["Hypertexture"])
+    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
+    assert [o["name"] for o in scene["objects"]] == ["Cube", "Suzanne"]
+    assert [o["texture"] for o in scene["objects"]] == [{"preset": "fur"}, {"preset": "fire"}]
+    ref, _ = fresh.core.scene.render(scene)
+    np.testing.assert_array_equal(both, ref)
+    assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
+    files = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    assert set(files) == {"shot_Cube.vdb", "shot_Suzanne.vdb"}
+    vols = {o.name: o.data.filepath for o in bpy.data.objects if o.type == "VOLUME"}
+    assert vols == {"Cube Hypertexture": str(tmp_path / "shot_Cube.vdb"),
+                    "Suzanne Hypertexture": str(tmp_path / "shot_Suzanne.vdb")}
+    grids = {o.name: {g.name for g in o.data.grids} for o in bpy.data.objects if o.type == "VOLUME"}
+    assert "temperature" in grids["Suzanne Hypertexture"] and "temperature" not in grids["Cube Hypertexture"]
+    bpy.context.view_layer.objects.active = monkey
+    monkey.hypertexture.ops.warp.frequency = 9.0
+    assert bpy.ops.hypertexture.bake_volume(only_active=True) == {"FINISHED"}
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    assert after["shot_Cube.vdb"] == files["shot_Cube.vdb"] and after["shot_Suzanne.vdb"] != files["shot_Suzanne.vdb"]
+    assert len([o for o in bpy.data.objects if o.type == "VOLUME"]) == 2
 
 
 # ---- headless script ------------------------------------------------------------------------
@@ -669,7 +768,7 @@ def test_example_script_renders_a_pawn_on_fire_and_bakes_a_vdb(tmp_path, fresh):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert png.exists()
-    assert vdb.exists() == has_openvdb(fresh)
+    assert bool(list(tmp_path.glob("pawn_*.vdb"))) == has_openvdb(fresh)  # one per object, named after it
 
 
 def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
@@ -678,11 +777,15 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     ball = ((x - 11.5) ** 2 + (y - 11.5) ** 2 + (z - 11.5) ** 2 < 64).astype(np.uint8) * 200
     core.field.io.write_nrrd(tmp_path / "ball.nrrd", core.field.grid.Grid(ball, (0.1, 0.1, 0.1), (0, 0, 0)))
     (tmp_path / "ball.raw").write_bytes(ball.tobytes())
-    ht = bpy.context.scene.hypertexture
+    bpy.ops.object.empty_add()
+    holder = bpy.context.active_object
+    ht = holder.hypertexture
+    ht.enabled = True
     ht.source = "VOLUME"
     ht.threshold = 100
-    ht.width = ht.height = 32
-    ht.camera = "AUTO"
+    settings = bpy.context.scene.hypertexture
+    settings.width = settings.height = 32
+    settings.camera = "AUTO"
     ht.volume_path = str(tmp_path / "ball.nrrd")
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     a = image_array(bpy.data.images["Hypertexture"])
@@ -694,20 +797,31 @@ def test_volume_file_source_nrrd_and_raw(fresh, tmp_path):
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     np.testing.assert_allclose(image_array(bpy.data.images["Hypertexture"]), a, atol=1e-6)
     # The scan's own voxels unless asked: then the resolution resamples it, as in core.
-    assert fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["field"] == {}
+    (obj,) = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
+    assert obj["field"] == {} and "translate" not in obj["source"]
     ht.volume_own_voxels = False
     ht.resolution = 12
-    scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
-    assert scene["field"] == {"resolution": 12}
-    field = core.scene.build_field(core.scene.validate(scene))
+    (obj,) = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
+    assert obj["field"] == {"resolution": 12}
+    field = core.scene.build_field(core.scene.validate(obj))
     assert np.allclose(field.grid.spacing, 2.3 / 12)
+    # The holder moves and scales the scan evenly; it cannot turn it.
+    holder.location, holder.scale = (1.0, 2.0, 3.0), (2.0, 2.0, 2.0)
+    bpy.context.view_layer.update()
+    (obj,) = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)["objects"]
+    assert obj["source"]["translate"] == pytest.approx([1, 2, 3]) and obj["source"]["scale"] == pytest.approx(2)
+    holder.rotation_euler.z = 0.5
+    bpy.context.view_layer.update()
+    assert "can move and scale evenly but not turn" in _error(bpy.ops.hypertexture.render_image)
+    holder.location, holder.scale, holder.rotation_euler.z = (0, 0, 0), (1, 1, 1), 0.0
+    bpy.context.view_layer.update()
     if has_openvdb(fresh):  # an anisotropic scan bakes (on cubic voxels), no "resample" refusal
         ht.volume_own_voxels = True
         ht.raw_spacing = (0.2, 0.1, 0.1)
-        ht.vdb_path = str(tmp_path / "ball.vdb")
+        settings.vdb_path = str(tmp_path / "ball.vdb")
         assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
         vdb = fresh.hypertexture_addon.output.openvdb()
-        g = vdb.read(str(tmp_path / "ball.vdb"), "density")
+        g = vdb.read(str(tmp_path / "ball_Empty.vdb"), "density")
         a, b = g.transform.indexToWorld((0, 0, 0)), g.transform.indexToWorld((1, 1, 1))
         assert np.allclose(np.subtract(b, a), b[0] - a[0]) and g.activeVoxelCount() > 0
 
@@ -717,7 +831,7 @@ def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkey
     ops = fresh.hypertexture_addon.ops
     sc = bpy.context.scene
     ht = sc.hypertexture
-    ht.resolution = 24
+    suzanne.hypertexture.resolution = 24
     sc.frame_start, sc.frame_end = 1, 3
     ht.animation_output = "VOLUMES"
     ht.vdb_path = str(tmp_path / "seq.vdb")
@@ -730,7 +844,7 @@ def test_cancelled_vdb_sequence_leaves_no_files(suzanne, fresh, tmp_path, monkey
     monkeypatch.setattr(ops._Job, "progress", esc_in_frame_3)
     assert bpy.ops.hypertexture.render_animation() == {"CANCELLED"}
     assert list(tmp_path.iterdir()) == []  # frames 1 and 2 were staged, then removed
-    assert "Hypertexture Volume" not in bpy.data.objects
+    assert "Suzanne Hypertexture" not in bpy.data.objects
 
 
 def test_from_the_ui_a_coarse_preview_comes_first_and_the_image_is_unchanged(suzanne, fresh):

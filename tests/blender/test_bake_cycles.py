@@ -26,7 +26,7 @@ def _setup(preset, sun):
     bpy.ops.object.select_all(action="DESELECT")
     bpy.ops.mesh.primitive_monkey_add(size=2.0)
     ob = bpy.context.active_object
-    ob.select_set(True)
+    ob.hypertexture.enabled = True
     sc = bpy.context.scene
     for o in list(sc.objects):  # the factory cube and point lamp are not part of it
         if o.type == "LIGHT" or (o.type == "MESH" and o != ob):
@@ -37,10 +37,10 @@ def _setup(preset, sun):
         lamp.rotation_euler = (0.6, 0.2, 0.9)
         lamp.data.energy = 3.0
     sc.camera.data.lens = 120  # the factory camera, closer: the object fills a good part of the frame
+    ob.hypertexture.preset = preset
+    ob.hypertexture.resolution = 48
     ht = sc.hypertexture
-    ht.preset = preset
     ht.width = ht.height = SIZE
-    ht.resolution = 48
     ht.jitter = False
     return ob, ht
 
@@ -101,6 +101,7 @@ def test_baked_noise_lit_by_the_scene_sun_matches_the_add_on_image(fresh, tmp_pa
 
 def test_a_sun_lamp_lights_the_add_on_image_from_its_side(fresh):
     bpy.ops.mesh.primitive_monkey_add(size=2.0)
+    bpy.context.active_object.hypertexture.enabled = True
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     assert "light" not in scene  # the factory lamp is a point lamp: core's own light
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -117,7 +118,7 @@ def test_scene_lighting_bakes_the_albedo_for_cycles_lamps(fresh, tmp_path):
     ht.bake_lighting = "SCENE"
     ht.vdb_path = str(tmp_path / "lit.vdb")
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
-    vol = bpy.data.objects["Hypertexture Volume"].data
+    vol = bpy.data.objects["Suzanne Hypertexture"].data
     assert {g.name for g in vol.grids} == {"density", "color"}
     nodes = vol.materials[0].node_tree.nodes
     attr = next(n for n in nodes if n.type == "ATTRIBUTE")
