@@ -40,7 +40,7 @@ def melt_y(amplitude, frequency):
     """The melt preset's chain with its drips along -y (the teapot stands on y)."""
     return {"chain": [{"op": "warp", "kind": "turbulence", "amplitude": amplitude, "frequency": frequency,
                        "octaves": 3, "axes": "y", "sign": 1.0}, {"op": "gain", "g": 0.8}],
-            "colour": {"model": "solid", "rgb": [0.45, 0.5, 0.35]}, "opacity": 30.0}
+            "colour": {"model": "solid", "rgb": [0.1706, 0.214, 0.1]}, "opacity": 30.0}  # scene-linear
 
 
 def figures(size):

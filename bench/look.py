@@ -70,14 +70,18 @@ def run(size, quick=False):
     return rows, tiles, list(objects)[:1] if quick else list(objects), presets
 
 
+BACKDROP = 0.007  # scene-linear grey behind the tiles (0.08 as the sRGB-encoded PNG shows it)
+
+
 def gallery(path, tiles, objects, presets, size):
+    """Every tile over a dark grey, written as seen under Standard (the sRGB transfer function)."""
     cols = ["bare"] + presets
     out = np.zeros((len(objects) * size, len(cols) * size, 4), np.float32)
     for i, o in enumerate(objects):
         for j, p in enumerate(cols):
             t = tiles[o, p]
             a = t[..., 3:4]
-            out[i * size:(i + 1) * size, j * size:(j + 1) * size, :3] = t[..., :3] * a + 0.08 * (1 - a)
+            out[i * size:(i + 1) * size, j * size:(j + 1) * size, :3] = t[..., :3] * a + BACKDROP * (1 - a)
             out[i * size:(i + 1) * size, j * size:(j + 1) * size, 3] = 1
     write_png(path, out)
 

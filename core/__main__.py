@@ -21,6 +21,7 @@ from .field.distance import METHODS, distance_field, segment, surface_voxels
 from .field.grid import Grid
 from .field.sources import VOLUME_UP
 from .output.formats import FORMATS, extensions, format_of
+from .output.view import check_view
 from .render.frame import render, render_frames
 from .texture import presets
 from .texture.operations import OPS
@@ -107,6 +108,10 @@ def _parser():
                    help="[object] animate a number linearly over --frames, e.g. warp.frequency=1:4 (a preset parameter, "
                         "as --param names it), r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as "
                         "camera.position.0=4:6; repeatable")
+    r.add_argument("--view", default="standard",
+                   help="the view transform of the PNG: standard (the sRGB transfer function, Blender's Standard; "
+                        "the default), raw (the scene-linear values), or a view of the OpenColorIO config the OCIO "
+                        "variable names, e.g. AgX with Blender's config (needs pip install opencolorio)")
     r.set_defaults(objects=None, shared=None)
     r.add_argument("--out", required=True, help="output image: " + ", ".join(extensions("image", core_only=True))
                    + " (written to a temporary name, then renamed)")
@@ -270,8 +275,12 @@ def _scene(args):
 
 def _render(args):
     scene = _scene(args)
-    write = FORMATS[format_of(args.out, "image", "--out", core_only=True)].write
+    fmt = FORMATS[format_of(args.out, "image", "--out", core_only=True)]
+    view = check_view(args.view)
     io.check_writable(args.out, "--out")
+
+    def write(path, img):
+        fmt.write(path, img, view=view)
     t = time.perf_counter()
     if not scene.get("animation"):
         img, info = render(scene)

@@ -238,7 +238,7 @@ class HYPERTEXTURE_OT_render_image(_Runner, bpy.types.Operator):
         def finish(context, result):
             rgba, info = result
             if path:
-                output.write_image(path, rgba)
+                output.write_image(path, rgba, context.scene)
             img = output.image_datablock(name, rgba)
             _show(context, img)
             return (f"Hypertexture: {rgba.shape[1]}x{rgba.shape[0]} into image '{img.name}'"
@@ -376,7 +376,7 @@ class HYPERTEXTURE_OT_render_animation(_Runner, bpy.types.Operator):
                 if volumes:
                     os.replace(item, p)
                 else:
-                    output.write_image(p, item)
+                    output.write_image(p, item, context.scene)
             hidden = []
             if volumes:
                 _volumes(context, objs, paths[0], glows, sequence=(frames[0], len(frames)))

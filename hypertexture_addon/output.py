@@ -13,7 +13,6 @@ import numpy as np
 
 from ..core.field.io import check_writable, new_file_mode
 from ..core.output.formats import format_of
-from ..core.output.png import write_png
 from ..core.output.vdb import write as vdb_write
 
 
@@ -100,8 +99,21 @@ def temp_path(final):
     return tmp
 
 
+LINEAR = "Linear Rec.709"  # Blender's scene-linear space (4.0 and later), what core renders
+
+
+def premultiplied(rgba):
+    """Straight-alpha RGBA (core's images) -> premultiplied float32, rows bottom-up: what
+    Blender's float image buffers hold."""
+    a = np.asarray(rgba, dtype=np.float32)
+    out = np.concatenate([a[..., :3] * a[..., 3:4], a[..., 3:4]], axis=2)
+    return np.ascontiguousarray(out[::-1]).ravel()
+
+
 def image_datablock(name, rgba):
-    """Make or update the float image ``name`` with ``rgba`` (H, W, 4; row 0 at the top)."""
+    """Make or update the float image ``name`` with ``rgba`` (H, W, 4 straight alpha; row 0
+    at the top), in scene-linear space: the Image Editor shows it through the scene's view
+    transform, as it shows a Cycles render."""
     h, w = rgba.shape[:2]
     img = bpy.data.images.get(name)
     if img is not None and (img.size[0] != w or img.size[1] != h or not img.is_float):
@@ -109,32 +121,42 @@ def image_datablock(name, rgba):
         img = None
     if img is None:
         img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
-    # Core's values are display values (what its PNG holds): show them as they are.
-    img.colorspace_settings.name = "Non-Color"
-    img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1], dtype=np.float32).ravel())
+    img.colorspace_settings.name = LINEAR
+    img.pixels.foreach_set(premultiplied(rgba))
     img.update()
     return img
 
 
-def write_image(path, rgba):
-    """PNG through core (the same bytes as the command line), EXR through Blender."""
-    if format_of(path, "image", "An image file") == "exr":
-        tmp = temp_path(path)
-        img = bpy.data.images.new(".hypertexture_exr", rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
-        holder = bpy.data.scenes.new(".hypertexture_exr")
-        try:
-            img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1], dtype=np.float32).ravel())
-            st = holder.render.image_settings
+# What of a scene's colour management "Save as Render" applies: its view settings and display.
+_VIEW = ("view_transform", "look", "exposure", "gamma")
+
+
+def write_image(path, rgba, scene):
+    """``rgba`` written as Blender's Save as Render writes an image: a PNG through ``scene``'s
+    view transform (AgX, Standard, ..., its look, exposure and gamma), an EXR as scene-linear
+    premultiplied values. Written to a temporary file and renamed."""
+    fmt = format_of(path, "image", "An image file")
+    tmp = temp_path(path)
+    img = bpy.data.images.new(".hypertexture_out", rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
+    holder = bpy.data.scenes.new(".hypertexture_out")
+    try:
+        img.colorspace_settings.name = LINEAR
+        img.pixels.foreach_set(premultiplied(rgba))
+        holder.display_settings.display_device = scene.display_settings.display_device
+        for key in _VIEW:
+            setattr(holder.view_settings, key, getattr(scene.view_settings, key))
+        st = holder.render.image_settings
+        if fmt == "exr":
             st.file_format, st.color_depth, st.exr_codec, st.color_mode = "OPEN_EXR", "32", "ZIP", "RGBA"
-            img.save_render(tmp, scene=holder)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            bpy.data.images.remove(img)
-            bpy.data.scenes.remove(holder)
-    else:
-        write_png(path, rgba)
+        else:
+            st.file_format, st.color_depth, st.color_mode = "PNG", "8", "RGBA"
+        img.save_render(tmp, scene=holder)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        bpy.data.images.remove(img)
+        bpy.data.scenes.remove(holder)
 
 
 def openvdb():

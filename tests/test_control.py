@@ -10,6 +10,7 @@ from core.__main__ import main
 from core.field.grid import Grid
 from core.field.io import write_nrrd
 from core.output.png import read_png, to_uint8
+from core.output.view import to_display
 from core.scene import FieldCache, render, render_frames, validate
 from core.field.shapes import box_mesh
 
@@ -311,11 +312,11 @@ def test_cli_clip_mesh_applies_the_texture_inside_it(tmp_path):
     box = {"type": "box", "min": small.min(axis=0).tolist(), "max": small.max(axis=0).tolist()}
     size = {"image": {"width": 32, "height": 32}}
     inside, _ = render({**size, "layers": control.two_sided(box)})
-    assert np.abs(clipped - to_uint8(inside).astype(int)).max() <= 13  # trilinear mesh field vs exact
+    assert np.abs(clipped - to_uint8(to_display(inside)).astype(int)).max() <= 13  # trilinear mesh field vs exact
     fire, _ = render(size)
     bare, _ = render({**size, "texture": {"chain": []}})
     for other in (fire, bare):  # neither side alone
-        assert np.abs(clipped - to_uint8(other).astype(int)).max() > 40
+        assert np.abs(clipped - to_uint8(to_display(other)).astype(int)).max() > 40
 
 
 @pytest.mark.parametrize("args, match", [
@@ -343,7 +344,7 @@ def test_cli_param_is_the_preset_override_by_operation(tmp_path):
     b = render({**scene, "texture": {"preset": "noise", "frequency": 5.0, "opacity": 3.0}})[0]
     c = render({**scene, "texture": {"preset": "noise"}})[0]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-    assert np.abs(read_png(out)[..., :3] / 255.0 - a[..., :3]).max() <= 1 / 255 + 1e-6
+    assert np.abs(read_png(out)[..., :3] / 255.0 - to_display(a)[..., :3]).max() <= 0.5 / 255 + 1e-6
 
 
 def test_cli_field_clip_is_the_scene_field_clip(tmp_path):
@@ -358,4 +359,4 @@ def test_cli_field_clip_is_the_scene_field_clip(tmp_path):
     want = render({"image": {"width": 24, "height": 24}, "texture": {"preset": "melt"},
                    "layers": [{"texture": {"chain": []}, "clip": {"type": "field", "path": str(path), "invert": True},
                                "blend": 0.2}]})[0]
-    assert np.array_equal(read_png(out), to_uint8(want))
+    assert np.array_equal(read_png(out), to_uint8(to_display(want)))

@@ -110,7 +110,7 @@ def test_png_round_trip_and_atomic_write(tmp_path, rng):
     from core.output.png import read_png, write_png
     img = rng.random((7, 9, 4))
     img[0, 0] = [2.0, -1.0, np.nan, 0.5]  # clamped, NaN -> 0
-    write_png(tmp_path / "a.png", img)
+    write_png(tmp_path / "a.png", img, view="raw")
     back = read_png(tmp_path / "a.png")
     assert back.shape == (7, 9, 4) and back.dtype == np.uint8
     assert back[0, 0].tolist() == [255, 0, 0, 128]

@@ -9,6 +9,7 @@ import plugins
 from core.__main__ import main
 from core.description.control import CLIP_SHAPES, ClipShape
 from core.output.png import read_png, to_uint8
+from core.output.view import to_display
 from core.plugin import Param
 from core.scene import render, validate
 from core.texture import presets
@@ -51,7 +52,7 @@ def test_the_command_line_knows_them(throwaway, tmp_path, capsys):
              "layers": [{"texture": {"chain": []}, "clip": {"type": "slab", "height": 0.2, "width": 0.6,
                                                            "invert": True}, "blend": 0.0}]}
     want = render(scene)[0]
-    assert np.array_equal(read_png(out), to_uint8(want))
+    assert np.array_equal(read_png(out), to_uint8(to_display(want)))
     plain = render({**scene, "texture": {"preset": "rippled"}})[0]
     assert np.abs(want - plain).max() > 0.05  # the parameter reaches the image
     capsys.readouterr()

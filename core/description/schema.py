@@ -37,7 +37,7 @@ DEFAULT = {
     "field": {},  # a mesh: FIELD_RESOLUTION; a volume: its own voxels unless given
     "texture": {"preset": "fire"},
     "image": {"width": IMAGE_PARAMS["width"].default, "height": IMAGE_PARAMS["height"].default,
-              "background": [0.02, 0.02, 0.03]},
+              "background": [0.0015, 0.0015, 0.0023]},
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }

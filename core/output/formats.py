@@ -2,7 +2,7 @@
 extensions it is known by, and the writer core has for it (None: written through Blender,
 by the add-on, which has its image and OpenVDB modules).
 
-    FORMATS["png"].write(path, rgba)      # core's own writer, used by both sides
+    FORMATS["png"].write(path, rgba, view="standard")   # core's own writer (a view transform's display values)
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from .png import write_png
 class OutputFormat:
     holds: str  # "image" or "volume"
     extensions: tuple
-    write: object = None  # write(path, data), written atomically; None: Blender writes it
+    write: object = None  # write(path, data, view=...), written atomically; None: Blender writes it
     doc: str = ""
 
 
@@ -26,8 +26,8 @@ def _complete(name, fmt):
 
 
 FORMATS = Registry("output format", complete=_complete)
-FORMATS.register("png", OutputFormat("image", (".png",), write_png, "8-bit RGBA PNG, straight alpha"))
-FORMATS.register("exr", OutputFormat("image", (".exr",), doc="float RGBA OpenEXR (written through Blender)"))
+FORMATS.register("png", OutputFormat("image", (".png",), write_png, "8-bit RGBA PNG, straight alpha, display values (a view transform)"))
+FORMATS.register("exr", OutputFormat("image", (".exr",), doc="float RGBA OpenEXR, scene-linear, premultiplied (written through Blender)"))
 FORMATS.register("vdb", OutputFormat("volume", (".vdb",), doc="sparse OpenVDB grids (Blender's OpenVDB module)"))
 
 

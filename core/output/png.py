@@ -1,4 +1,8 @@
-"""PNG output with the standard library only (zlib), for use outside Blender."""
+"""PNG output with the standard library only (zlib), for use outside Blender.
+
+A PNG holds display values: ``write_png`` sends scene-linear images through a view
+transform (``core.output.view``; the sRGB transfer function, Blender's Standard, unless told).
+"""
 from __future__ import annotations
 
 import struct
@@ -7,6 +11,7 @@ import zlib
 import numpy as np
 
 from ..field.io import atomic_write
+from .view import to_display
 
 
 def to_uint8(rgba):
@@ -34,9 +39,10 @@ def encode_png(image):
             + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6)) + chunk(b"IEND", b""))
 
 
-def write_png(path, image):
-    """Write an image as PNG, through a temporary file renamed into place."""
-    atomic_write(path, encode_png(image))
+def write_png(path, image, view="standard"):
+    """Write a scene-linear, straight-alpha image as PNG under ``view``
+    (``core.output.view.to_display``), through a temporary file renamed into place."""
+    atomic_write(path, encode_png(to_display(image, view)))
 
 
 def read_png(path):

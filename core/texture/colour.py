@@ -2,8 +2,10 @@
 
 A colour model turns density into colour at each sample: an emissive one is the light
 itself (fire: a volume renderer must treat it as emission), a lit one is an albedo that
-the sampler shades (Lambert on the density's normal, plus ambient). Register a model with
-``COLOURS.register(name, ColourModel(...))``.
+the sampler shades (Lambert on the density's normal, plus ambient). Every colour is
+scene-linear light (Rec.709 primaries, as Blender's "Linear Rec.709" and Cycles): presets
+are authored so, and a view transform makes display values only when a picture is written
+(``core.output.view``). Register a model with ``COLOURS.register(name, ColourModel(...))``.
 """
 from __future__ import annotations
 
@@ -51,7 +53,7 @@ COLOURS.register("ramp", ColourModel(
     {"stops": Param(kind="data", doc="[[D, r, g, b], ...] by density"),
      "emission": Param(1.0, 0, 1e6, label="Emission", soft=(0, 10))}, _ramp, emissive=True,
     doc="emitted light by density along a ramp of colours (fire)"))
-COLOURS.register("solid", ColourModel({"rgb": Param((0.8, 0.8, 0.8), kind="vec3", label="Colour")}, _solid,
+COLOURS.register("solid", ColourModel({"rgb": Param((0.6, 0.6, 0.6), kind="vec3", label="Colour")}, _solid,
                                       doc="one colour, lit"))
 COLOURS.register("bozo", ColourModel(
     {"rgbs": Param(kind="data", doc="one colour per band"),

@@ -31,10 +31,29 @@ def need_openvdb(pkg):
 
 
 def image_array(img):
+    """An image's pixels, row 0 at the top (float images hold premultiplied values)."""
     w, h = img.size
     a = np.empty(w * h * 4, np.float32)
     img.pixels.foreach_get(a)
     return a.reshape(h, w, 4)[::-1]
+
+
+def premultiplied(rgba):
+    return np.concatenate([rgba[..., :3] * rgba[..., 3:4], rgba[..., 3:4]], axis=2)
+
+
+def png_as_saved(path):
+    """A PNG Blender wrote, as the display values (straight alpha, 0-1) it holds."""
+    img = bpy.data.images.load(str(path))
+    img.colorspace_settings.name = "Non-Color"
+    a = image_array(img).astype(np.float64)
+    bpy.data.images.remove(img)
+    return a
+
+
+def blender_config():
+    """Blender's own OpenColorIO config (what its AgX is), for core's views."""
+    return os.path.join(bpy.utils.system_resource("DATAFILES"), "colormanagement", "config.ocio")
 
 
 # ---- packaging ------------------------------------------------------------------------------
@@ -79,19 +98,30 @@ def test_no_sys_path_edits_and_relative_imports_only():
 
 # ---- operators ------------------------------------------------------------------------------
 
-def test_render_image_matches_core_for_the_same_settings(suzanne, fresh, tmp_path):
-    ht = bpy.context.scene.hypertexture
+@pytest.mark.parametrize("view", ["Standard", "AgX"])
+def test_render_image_matches_core_for_the_same_settings(suzanne, fresh, tmp_path, view, monkeypatch):
+    """The image datablock holds core's scene-linear light (premultiplied, as Blender's float
+    images do, in Linear Rec.709, so the Image Editor shows it through the view transform);
+    its PNG goes through the scene's view as Save as Render does, and equals core's own PNG
+    under the same view (AgX by Blender's OCIO config) to an 8-bit step."""
+    sc = bpy.context.scene
+    sc.view_settings.view_transform = view
+    ht = sc.hypertexture
     ht.output_path = str(tmp_path / "suzanne.png")
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     img = bpy.data.images["Hypertexture"]
+    assert img.colorspace_settings.name == "Linear Rec.709"
     px = image_array(img)
     assert px.shape == (48, 48, 4)
     assert px[..., 3].max() > 0.5 and px[..., 3].min() == 0 and px[..., :3].std() > 0.02  # non-trivial
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     ref, _ = fresh.core.scene.render(scene)
-    np.testing.assert_allclose(px, ref, atol=1e-6)
-    from_file = fresh.core.output.png.read_png(tmp_path / "suzanne.png")
-    assert np.array_equal(from_file, fresh.core.output.png.to_uint8(ref))
+    np.testing.assert_allclose(px, premultiplied(ref), atol=1e-6)
+    saved = png_as_saved(tmp_path / "suzanne.png")
+    monkeypatch.setenv("OCIO", blender_config())
+    mine = fresh.core.output.view.to_display(ref, view)
+    on = ref[..., 3] > 0.01  # colour is only defined where there is alpha
+    assert np.abs(saved[on] - mine[on]).max() <= 1.01 / 255
 
 
 def test_render_image_on_the_chess_pawn(fresh, tmp_path):
@@ -112,9 +142,11 @@ def test_render_image_on_the_chess_pawn(fresh, tmp_path):
 
 
 @pytest.mark.parametrize("preset", ["fire", "fur"])
-def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_does(fresh, preset):
+def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_does(fresh, preset, tmp_path):
     """Same defaults on both sides: Blender's OBJ import and core's reader agree on which way is
-    up, and untouched settings send nothing core would not assume."""
+    up, and untouched settings send nothing core would not assume. One picture: the command
+    line's PNG and the add-on's under Standard (what the command line writes) agree to a mean
+    |RGB| of 0.03 (as saved, premultiplied)."""
     if not PAWN.exists():
         pytest.skip(f"{PAWN} not found")
     bpy.ops.object.select_all(action="DESELECT")
@@ -122,7 +154,9 @@ def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_doe
     pawn = bpy.context.selected_objects[0]
     pawn.hypertexture.enabled = True
     pawn.hypertexture.preset = preset
-    ht = bpy.context.scene.hypertexture
+    sc = bpy.context.scene
+    sc.view_settings.view_transform = "Standard"
+    ht = sc.hypertexture
     ht.width = ht.height = 64
     ht.camera = "AUTO"
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
@@ -133,17 +167,30 @@ def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_doe
     mine = image_array(bpy.data.images["Hypertexture"])
     cli, _ = fresh.core.scene.render({"source": {"type": "mesh", "path": str(PAWN)}, "texture": {"preset": preset},
                                       "image": {"width": 64, "height": 64, "background": None}})
+    cli = premultiplied(cli)
     a, b = mine[..., 3] > 0.5, cli[..., 3] > 0.5
     assert (a & b).sum() / (a | b).sum() > 0.95  # the same object, the same way up, framed alike
     assert np.abs(mine - cli).mean() < 0.02
+    ht.output_path = str(tmp_path / "addon.png")
+    ht.transparent = False  # the command line's default: its dark background
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    r = subprocess.run([sys.executable, "-m", "core", "render", "--mesh", str(PAWN), "--preset", preset,
+                        "--size", "64", "64", "--out", str(tmp_path / "cli.png")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    addon_png, cli_png = (png_as_saved(tmp_path / f) for f in ("addon.png", "cli.png"))
+    assert np.abs(addon_png - cli_png).mean() <= 0.03
 
 
-def test_exr_output_keeps_float_values(suzanne, fresh, tmp_path):
+def test_exr_output_keeps_scene_linear_premultiplied_values(suzanne, fresh, tmp_path):
     ht = bpy.context.scene.hypertexture
     ht.output_path = str(tmp_path / "s.exr")
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     back = bpy.data.images.load(str(tmp_path / "s.exr"))
+    assert back.colorspace_settings.name == "Linear Rec.709"
     np.testing.assert_allclose(image_array(back), image_array(bpy.data.images["Hypertexture"]), atol=1e-6)
+    ref, _ = fresh.core.scene.render(fresh.hypertexture_addon.bridge.scene_dict(bpy.context))
+    np.testing.assert_allclose(image_array(back), premultiplied(ref), atol=1e-6)  # the light itself, not display values
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # no temporary left
 
 
@@ -214,6 +261,7 @@ def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp
     sc.frame_start, sc.frame_end = 1, 2
     sc.render.filepath = str(tmp_path / "frame_####")
     sc.render.image_settings.file_format = "PNG"
+    sc.view_settings.view_transform = "Standard"  # what core's PNG holds
     warp = suzanne.hypertexture.ops.warp
     warp.frequency = 2.0
     warp.keyframe_insert("frequency", frame=1)
@@ -223,13 +271,14 @@ def test_render_animation_writes_numbered_frames_that_differ(suzanne, fresh, tmp
     assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
     files = sorted(p.name for p in tmp_path.iterdir())
     assert files == ["frame_0001.png", "frame_0002.png"]
-    a, b = (fresh.core.output.png.read_png(tmp_path / f) for f in files)
-    assert np.abs(a.astype(int) - b.astype(int)).max() > 20
+    a, b = (png_as_saved(tmp_path / f) for f in files)
+    assert np.abs(a - b).max() > 20 / 255
     assert sc.frame_current == 1  # the scene is left as it was
     # Frame 2 alone, from the properties at frame 2, equals the sequence's frame 2.
     sc.frame_set(2)
     ref, _ = fresh.core.scene.render(fresh.hypertexture_addon.bridge.scene_dict(bpy.context))
-    assert np.array_equal(b, fresh.core.output.png.to_uint8(ref))
+    on = ref[..., 3] > 0.01
+    assert np.abs(b[on] - fresh.core.output.view.to_display(ref)[on]).max() <= 1.01 / 255
 
 
 def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
@@ -302,7 +351,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     assert obj == {"name": cube.name, "texture": {"preset": "noise", "warp": {"frequency": 6.0}}, "seed": 3,
                    "field": {"resolution": 40}, "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2),
                    "unit": 1.0, "bake": {"voxel_size": 0.125}}
-    assert got == {"image": {"width": 60, "height": 30, "background": [0.02, 0.02, 0.03]},
+    assert got == {"image": {"width": 60, "height": 30, "background": [0.0015, 0.0015, 0.0023]},
                    "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
                              "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
                    "bake": {"lighting": "scene"}}
@@ -739,7 +788,7 @@ def test_two_objects_each_with_its_own_look_render_together_and_bake_apart(fresh
     assert [o["name"] for o in scene["objects"]] == ["Cube", "Suzanne"]
     assert [o["texture"] for o in scene["objects"]] == [{"preset": "fur"}, {"preset": "fire"}]
     ref, _ = fresh.core.scene.render(scene)
-    np.testing.assert_array_equal(both, ref)
+    np.testing.assert_allclose(both, premultiplied(ref), atol=1e-6)
     assert bpy.ops.hypertexture.bake_volume() == {"FINISHED"}
     files = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
     assert set(files) == {"shot_Cube.vdb", "shot_Suzanne.vdb"}
