@@ -154,10 +154,16 @@ def _set_param(scene, text):
         return
     op, key, p = found
     try:
-        v = value if p.kind == "choice" else {"true": True, "false": False}.get(value.lower(), value) \
-            if p.kind == "bool" else float(value)
+        if p.kind == "vec3":
+            v = [float(x) for x in value.split(",")]
+            if len(v) != 3:
+                raise ValueError
+        else:
+            v = value if p.kind == "choice" else {"true": True, "false": False}.get(value.lower(), value) \
+                if p.kind == "bool" else float(value)
     except ValueError:
-        raise ValueError(f"--param {name}: {value!r} is not a number") from None
+        what = "three numbers X,Y,Z" if p.kind == "vec3" else "a number"
+        raise ValueError(f"--param {name}: {value!r} is not {what}") from None
     _texture_group(scene, op, "--param")[key] = v
 
 

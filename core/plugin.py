@@ -161,7 +161,9 @@ def to_world(params, values, unit):
     """``values`` (checked) with lengths times ``unit`` and frequencies divided by it."""
     out = dict(values)
     for key, p in params.items():
-        if p.world == "length":
+        if p.world == "length" and p.kind == "vec3":
+            out[key] = [float(x) * unit for x in values[key]]
+        elif p.world == "length":
             out[key] = float(values[key]) * unit
         elif p.world == "inverse":
             out[key] = float(values[key]) / unit

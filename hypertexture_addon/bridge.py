@@ -127,10 +127,14 @@ def _value(v, p):
         return int(v)
     if p.kind == "bool":
         return bool(v)
+    if p.kind == "vec3":
+        return [float(x) for x in v]
     return v
 
 
 def _differs(mine, theirs):
+    if isinstance(mine, list):
+        return len(mine) != len(theirs) or any(_differs(a, float(b)) for a, b in zip(mine, theirs))
     if isinstance(mine, float) and isinstance(theirs, (int, float)) and not isinstance(theirs, bool):
         return not math.isclose(mine, float(theirs), rel_tol=1e-6, abs_tol=1e-9)
     return mine != theirs
@@ -248,7 +252,9 @@ def scene_dict(context, objs=None):
     if not objs:
         raise ValueError("No object has Hypertexture: pick an object and tick Hypertexture in the sidebar's "
                          "Hypertexture tab (or press Enable on Selected)")
+    render = context.scene.render
     s = {"objects": [object_dict(context, o) for o in objs],
+         "fps": render.fps / render.fps_base, "frame": float(context.scene.frame_current),
          "image": {"width": int(settings.width), "height": int(settings.height),
                    "background": None if settings.transparent else DEFAULT["image"]["background"]},
          "march": {"skip": bool(settings.skip), "jitter": bool(settings.jitter)}}

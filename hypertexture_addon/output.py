@@ -259,4 +259,9 @@ def volume_object(context, name, path, glows, sequence=None):
     vol.grids.unload()
     if not vol.grids.load():
         raise ValueError(f"Blender could not load the VDB just written: {vol.grids.error_message}")
+    # Motion blur: Cycles moves the volume along its velocity grid (world units per second).
+    moving = any(g.name == "velocity" for g in vol.grids)
+    vol.velocity_grid = "velocity" if moving else ""
+    if moving:
+        vol.velocity_unit = "SECOND"
     return obj

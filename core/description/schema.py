@@ -29,6 +29,10 @@ FIELD_PARAMS = {
                         doc="Voxels along the longest side of the field (object and soft region)"),
     "voxel_size": Param(None, 0, np.inf, doc="world units; instead of a resolution"),
 }
+TIME_PARAMS = {  # scene time: seconds = (frame - 1) / fps, so frame 1 is time 0
+    "fps": Param(24.0, 1e-3, 1e4, doc="frames per second"),
+    "frame": Param(1.0, -1e9, 1e9, doc="the frame shown when the scene is not animated"),
+}
 MARCH_PARAMS = {
     "step_voxels": Param(None, 0.01, 100, doc="the ray-marching step in voxels (default: the texture's own)"),
 }
@@ -41,7 +45,7 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-KEYS = {"name", "objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
+KEYS = {"fps", "frame", "name", "objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
         "march", "bake", "seed", "animation"}
 BAKE_PARAMS = {  # a baked volume's voxels (core.output.bake)
     "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),
@@ -152,6 +156,7 @@ def _validate_view(s):
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
     check_adaptive(m.get("adaptive"))
+    check(TIME_PARAMS, {k: s[k] for k in TIME_PARAMS if k in s}, "scene")
     if s.get("camera") is not None:
         _validate_camera(s["camera"])
     if s.get("light") is not None:
@@ -176,6 +181,12 @@ def _validate_object(s):
     s["bake"] = check(BAKE_PARAMS, b, "bake")
 
 
+def scene_time(s, frame=None):
+    """Scene seconds at ``frame`` (else the scene's own ``frame``): (frame - 1) / fps."""
+    times = check(TIME_PARAMS, {k: s[k] for k in TIME_PARAMS if k in s}, "scene")
+    return (float(times["frame"] if frame is None else frame) - 1.0) / times["fps"]
+
+
 def static(scene):
     """The scene without its animation."""
     return {k: v for k, v in scene.items() if k != "animation"}
@@ -194,7 +205,7 @@ def _validate_objects(scene, frame):
             raise ValueError(f"objects[{i}] ({name}): {e}") from None
         names.append(name)
     first = checked[0]
-    return {**{k: first[k] for k in ("image", "march", "seed") if k in first},
+    return {**{k: first[k] for k in ("image", "march", "seed", "time") if k in first},
             **{k: first.get(k) for k in ("camera", "light")}, "objects": checked, "names": names}
 
 
@@ -216,6 +227,7 @@ def validate(scene, frame=None):
     s = merge(DEFAULT, static(scene))
     _validate_view(s)
     _validate_object(s)
+    s["time"] = scene_time(s, frame)
     s["texture_resolved"] = resolve_texture(s["texture"])
     s["layers_resolved"] = _validate_layers(s.get("layers", []))
     return s

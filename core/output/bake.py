@@ -16,6 +16,9 @@ The grids follow Blender's names for Volume objects (all float32, world space):
   isotropically, several times darker: the "scene" bake is physically lit, not a copy.
 * ``temperature`` (emissive textures): the flame's density D in [0, 1] (the ramp's input),
   for a Blackbody shader: the Principled Volume's Temperature times it is the temperature.
+* ``velocity`` (textures that flow: fire): world units per second where there is density,
+  the velocity the pattern moves at (``core.texture.chain.flow_velocity``), for a renderer's
+  motion blur (Blender: the Volume's velocity grid, in seconds).
 
 The bake has its own cubic voxels over the box where the textures can make D non-zero
 (``Field.room``), so anisotropic scans bake like any other source. Their size is the
@@ -44,11 +47,11 @@ from ..field.grid import gradient
 from ..field.parallel import available_memory
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
-from ..texture.chain import is_emissive, keeps_solid, move_bound
+from ..texture.chain import flow_velocity, is_emissive, keeps_solid, move_bound
 from ..texture.colour import LIGHT_PARAMS
 
 LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
-CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1}
+CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1, "velocity": 3}
 HIDDEN_DEPTH = 12.0  # optical depth beyond which nothing is seen or lit: e^-12 = 6e-6
 FAINT = 1e-6  # a voxel of less optical depth across is left empty (fur's Gaussians never reach 0)
 
@@ -96,10 +99,11 @@ def layout(md, settings):
     return BakeGrid(tuple(int(x) for x in n[::-1]), float(h), tuple(float(x) for x in origin))
 
 
-def channels(emissive, glows):
+def channels(emissive, glows, moving=False):
     """The grids a bake writes: ``glows`` (fire, or a lit texture with baked lighting) adds
-    emission; ``emissive`` (fire) adds temperature."""
-    return ["density", "color"] + (["emission"] if glows else []) + (["temperature"] if emissive else [])
+    emission; ``emissive`` (fire) adds temperature; ``moving`` (a flowing texture) velocity."""
+    return (["density", "color"] + (["emission"] if glows else []) + (["temperature"] if emissive else [])
+            + (["velocity"] if moving else []))
 
 
 def hidden_below(md):
@@ -163,10 +167,11 @@ class Bake:
     emissive: bool  # the texture emits (fire): emission and temperature grids
     glows: bool  # the grids' light is emitted (fire, or baked lighting): an emission grid
     shade: dict | None = None  # baked lighting shaded on the grid: the scene's light
+    velocity: tuple | None = None  # world units per second the texture flows at (None: still)
 
     @property
     def channels(self):
-        return channels(self.emissive, self.glows)
+        return channels(self.emissive, self.glows, self.velocity is not None)
 
 
 def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=None):
@@ -192,7 +197,8 @@ def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=Non
     md = medium(scene, frame, field, cache, light=light, progress=progress)
     settings = md.s["bake"]
     shade = check(LIGHT_PARAMS, s.get("light") or {}, "light") if glows and all(lit) else None
-    bk = Bake(md, layout(md, settings), emissive, glows, shade)
+    v = flow_velocity(world_textures(md.s, md.field.unit)[0])
+    bk = Bake(md, layout(md, settings), emissive, glows, shade, tuple(v.tolist()) if v.any() else None)
     check_memory(md, bk.grid, bk.channels, settings, dense)
     return bk
 
@@ -260,6 +266,8 @@ def _slab(bk, k0, deep, full, chunk):
         out["emission"] = rgb_c * ext[:, None]
     if bk.emissive:
         out["temperature"] = D
+    if bk.velocity is not None:
+        out["velocity"] = np.where(ext[:, None] > 0, np.asarray(bk.velocity), 0.0)
     shape = (k1 - k0, ny, nx)
     return {c: v.astype(np.float32).reshape(shape + ((3,) if CHANNELS[c] == 3 else ())) for c, v in out.items()}
 
@@ -314,5 +322,5 @@ def bake(scene, field=None, frame=None, cache=None, progress=None):
             grids[c][k0:k0 + len(a)] = a
     info = {"field_seconds": md.t_field, "bake_seconds": time.perf_counter() - t0 - md.t_field,
             "voxels": bg.voxels, "active": int(np.count_nonzero(grids["density"])), "grid": bg.shape,
-            "voxel_size": bg.voxel, "emissive": bk.emissive, "glows": bk.glows}
+            "voxel_size": bg.voxel, "emissive": bk.emissive, "glows": bk.glows, "velocity": bk.velocity}
     return bg, grids, info

@@ -157,7 +157,7 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
         lip = field.memo["lipschitz"]
 
     def sampler(t):
-        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip)
+        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip, s["time"])
 
     def sigma(t):
         return t["opacity"] / (r_outer - r_inner)

@@ -70,6 +70,18 @@ def is_emissive(tex):
     return COLOURS[tex["colour"]["model"]].emissive
 
 
+def flow_velocity(tex):
+    """The velocity (x, y, z per second, in the texture's length units) the texture's
+    pattern moves at: its flowing steps' flows, weighted by how far each moves points
+    (``Op.bound``): fire's one turbulence, or a melting fire's strong upward turbulence over
+    its slow drips. Zero for a static texture."""
+    steps = [st for st in tex["chain"] if "flow" in st and OPS[st["op"]].bound(st) > 0]
+    weights = np.array([OPS[st["op"]].bound(st) for st in steps])
+    if not steps or not weights.sum() > 0:
+        return np.zeros(3)
+    return (weights[:, None] * np.array([st["flow"] for st in steps], dtype=np.float64)).sum(axis=0) / weights.sum()
+
+
 def displacement_bound(tex):
     """Largest distance the steps can move a point or reach beyond the surface (sum over steps)."""
     return sum(OPS[st["op"]].bound(st) for st in tex["chain"])

@@ -139,6 +139,18 @@ def _octave_offset(seed, i):
     return out
 
 
+@lru_cache(maxsize=256)
+def _octave_drift(seed, i):
+    """The direction octave i drifts in as its pattern evolves (a unit vector of its own,
+    so the octaves' drifts do not add up to a net flow), times 2**(i/3): finer eddies
+    turn over faster, as in turbulence (Kolmogorov's time scale of an eddy of size l
+    goes as l**(2/3), and its cells as 2**(-i))."""
+    v = np.random.default_rng([int(seed or 0), i, 7]).normal(size=3)
+    out = v / np.linalg.norm(v) * 2.0 ** (i / 3)
+    out.setflags(write=False)
+    return out
+
+
 def _check_octaves(octaves):
     o = float(octaves)
     if not np.isfinite(o) or o < 1 or o > 24:
@@ -146,13 +158,14 @@ def _check_octaves(octaves):
     return o
 
 
-def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total=None):
+def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total=None, drift=0.0):
     """Sum over octaves of noise(2**i p)/2**i (|.| if ``absolute``: ``turbulence``, else
     ``fractal``); a fractional last octave is weighted by its fraction.
 
     Only octaves ``start`` to ``stop`` (None: the last), added to ``total`` (a sum of the
     octaves before ``start``, updated in place), so a sum taken in parts is the whole one,
-    bit for bit."""
+    bit for bit. ``drift`` (noise cells): each octave's lattice moves that far along its
+    own direction (``_octave_drift``), so the pattern changes without moving as a whole."""
     o = _check_octaves(octaves)
     p = _check_points(points)
     rows = _rows(p)
@@ -162,7 +175,8 @@ def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total
     total = np.zeros(rows.shape[1], dtype=dtype) if total is None else total.reshape(-1)
     for i in range(start, count if stop is None else min(stop, count)):
         s = 2.0 ** i
-        n = _noise_rows(rows * s + _octave_offset(seed, i)[:, None], seed, dtype)
+        shift = _octave_offset(seed, i) if not drift else _octave_offset(seed, i) + drift * _octave_drift(seed, i)
+        n = _noise_rows(rows * s + shift[:, None], seed, dtype)
         if absolute:
             n = np.abs(n)
         weight = 1.0 if i < n_full else frac  # a fractional octave fades in: no popping

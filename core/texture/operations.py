@@ -62,7 +62,7 @@ class Op:
 
 
 STAGES = ("position", "density")
-UI_KINDS = ("number", "int", "bool", "choice")  # what a panel row can show
+UI_KINDS = ("number", "int", "bool", "choice", "vec3")  # what a panel row can show
 
 
 def _complete(name, op):
@@ -128,18 +128,31 @@ def _warp_finest(st):
 
 
 def _warp_lookups(st, p, ctx):
-    """Per warped axis, the points its noise is looked up at (decorrelated axes and steps)."""
-    return {c: p * st["frequency"] + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * ctx.index) for c in _warp_axes(st)}
+    """Per warped axis, the points its noise is looked up at (decorrelated axes and steps):
+    at time t the noise domain has moved by the flow, p - v t."""
+    t = getattr(ctx, "time", 0.0)
+    moved = p - np.asarray(st["flow"]) * t if t and any(st["flow"]) else p
+    return {c: moved * st["frequency"] + np.array([17.1, 43.7, 91.3]) * (c + 1 + 3 * ctx.index)
+            for c in _warp_axes(st)}
+
+
+_NOISE_DRIFT = np.array([0.6, -0.48, 0.64])  # plain noise's one octave drifts this way (unit length)
+
+
+def _drift(st, ctx):
+    """How far (noise cells) the warp's pattern has evolved at the context's time."""
+    return st["evolve"] * getattr(ctx, "time", 0.0)
 
 
 def _warp(st, p, ctx):
     a = st["amplitude"] * st["sign"]
     out = p.copy()
+    drift = _drift(st, ctx)
     for c, q in _warp_lookups(st, p, ctx).items():
         if st["kind"] == "noise":
-            n = noise(q, ctx.seed, np.float32)
+            n = noise(q + drift * _NOISE_DRIFT if drift else q, ctx.seed, np.float32)
         else:
-            n = octave_sum(q, st["octaves"], ctx.seed, np.float32, st["kind"] == "turbulence")
+            n = octave_sum(q, st["octaves"], ctx.seed, np.float32, st["kind"] == "turbulence", drift=drift)
         out[:, c] += a * n
     return out
 
@@ -157,7 +170,9 @@ def _warp_split(st, p, ctx, first):
     a = st["amplitude"] * st["sign"]
     absolute = st["kind"] == "turbulence"
     lookups = _warp_lookups(st, p, ctx)
-    sums = {c: octave_sum(q, st["octaves"], ctx.seed, np.float32, absolute, stop=first) for c, q in lookups.items()}
+    drift = _drift(st, ctx)
+    sums = {c: octave_sum(q, st["octaves"], ctx.seed, np.float32, absolute, stop=first, drift=drift)
+            for c, q in lookups.items()}
     out = p.copy()
     lo, hi = np.zeros(3), np.zeros(3)
     rest = octave_peak(st["octaves"], first) + SUM_MARGIN
@@ -170,7 +185,7 @@ def _warp_split(st, p, ctx, first):
         q = p[rows]
         for c, look in lookups.items():
             q[:, c] += a * octave_sum(look[rows], st["octaves"], ctx.seed, np.float32, absolute, start=first,
-                                       total=sums[c][rows])
+                                       total=sums[c][rows], drift=drift)
         return q
     return out, lo, hi, finish
 
@@ -182,9 +197,15 @@ register(Op("warp", {
     "octaves": Param(4, 1, 24, doc="turbulence or fractal octaves; fractional ones blend in", soft=(1, 12)),
     "axes": Param("xyz", kind="choice", choices=("xyz", "x", "y", "z")),
     "sign": Param(1.0, -1, 1),
+    # Time (scene seconds): neither changes how far the warp can move a point, so the field's
+    # reach and the skip bound hold at every frame.
+    "flow": Param((0.0, 0.0, 0.0), kind="vec3", world="length", label="Flow",
+                  doc="texture units per second (x, y, z) the noise pattern moves: flames rise with it"),
+    "evolve": Param(0.0, 0, 1e3, label="Evolve", soft=(0, 8),
+                    doc="noise cells per second the pattern changes by, with no net drift (flicker)"),
 }, "position", _warp, box=_warp_box, split=_warp_split,
     bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1), finest=_warp_finest,
-    shared=("frequency", "amplitude", "octaves"),
+    shared=("frequency", "amplitude", "octaves", "flow", "evolve"),
     doc="noise (Fig. 4a), turbulence (fire, 4d) or fractal noise (4c) added to p; one axis: melting (4b)"))
 
 

@@ -67,8 +67,10 @@ def splits(tex):
         OPS[st["op"]].keeps_zero for st in chain if OPS[st["op"]].stage == "density")
 
 
-def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None, lipschitz=None):
-    """The sample function for ``march``: p -> (density, shaded rgb), for a checked texture.
+def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None, lipschitz=None,
+                 time=0.0):
+    """The sample function for ``march``: p -> (density, shaded rgb), for a checked texture
+    at ``time`` (scene seconds: what flowing and evolving steps read).
 
     ``distance(points)`` gives the object's signed distance (NaN outside its grid);
     ``gradient(points)`` its gradient. ``lipschitz``, if given, bounds how fast
@@ -102,7 +104,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         look = _Lookups(p, distance, gradient)
         q, d = p, None
         for n_move, (i, st) in enumerate(moves):
-            ctx = SimpleNamespace(seed=seed, index=i)
+            ctx = SimpleNamespace(seed=seed, index=i, time=time)
             parts = OPS[st["op"]].split(st, q, ctx, SPLIT_OCTAVES) if n_move == last else None
             if parts is None:
                 q = OPS[st["op"]].evaluate(st, q, ctx)
@@ -111,7 +113,7 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         if d is None:
             d = look.distance(q)
         D = soft_object(d, r_inner, r_outer)
-        ctx = SimpleNamespace(p=p, seed=seed, distance=look.distance, gradient=look.gradient)
+        ctx = SimpleNamespace(p=p, seed=seed, time=time, distance=look.distance, gradient=look.gradient)
         for st in shapes:
             D = OPS[st["op"]].evaluate(st, D, ctx)
         return D, q, look
