@@ -293,6 +293,38 @@ def test_render_animation_as_a_vdb_sequence(suzanne, fresh, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["seq_Suzanne_0003.vdb", "seq_Suzanne_0004.vdb"]
     vol = bpy.data.objects["Suzanne Hypertexture"].data
     assert vol.is_sequence and vol.frame_start == 3 and vol.frame_duration == 2
+    # Fire flows: each frame carries a velocity grid (world units a second) for motion blur.
+    assert "velocity" in {g.name for g in vol.grids}
+    assert vol.velocity_grid == "velocity" and vol.velocity_unit == "SECOND"
+    vdb = fresh.hypertexture_addon.output.openvdb()
+    a, b = (vdb.read(str(tmp_path / f"seq_Suzanne_000{f}.vdb"), "density") for f in (3, 4))
+    arr = [np.zeros(g.evalActiveVoxelBoundingBox()[1], np.float32) for g in (a, b)]
+    for g, x in zip((a, b), arr):
+        g.copyToArray(x)
+    assert arr[0].shape != arr[1].shape or not np.array_equal(*arr)  # the fire moved between frames
+
+
+def test_fire_moves_with_no_keyframes_and_time_follows_the_scene_frame_rate(suzanne, fresh, tmp_path):
+    sc = bpy.context.scene
+    sc.frame_start, sc.frame_end = 1, 2
+    sc.render.filepath = str(tmp_path / "f_####")
+    sc.render.image_settings.file_format = "PNG"
+    assert bpy.ops.hypertexture.render_animation() == {"FINISHED"}
+    a, b = (png_as_saved(tmp_path / f"f_000{i}.png") for i in (1, 2))
+    assert np.abs(a - b).max() > 10 / 255  # flames rise and flicker: no frame is frozen
+    bridge, core = fresh.hypertexture_addon.bridge, fresh.core
+    sc.render.fps, sc.render.fps_base = 30, 1.001  # NTSC: 29.97 frames a second
+    sc.frame_set(4)
+    scene = bridge.scene_dict(bpy.context)
+    assert scene["fps"] == pytest.approx(30 / 1.001) and scene["frame"] == 4.0
+    assert core.scene.validate(scene)["time"] == pytest.approx(3 * 1.001 / 30)
+    sc.render.fps, sc.render.fps_base = 60, 1.0
+    sc.frame_set(7)  # the same second at twice the rate ...
+    twice = bridge.scene_dict(bpy.context)
+    sc.render.fps = 30
+    sc.frame_set(4)
+    once = bridge.scene_dict(bpy.context)
+    assert np.array_equal(core.scene.render(twice)[0], core.scene.render(once)[0])  # ... the same picture
 
 
 def test_scene_dict_is_the_mapping_written_out(fresh):
@@ -351,7 +383,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     assert obj == {"name": cube.name, "texture": {"preset": "noise", "warp": {"frequency": 6.0}}, "seed": 3,
                    "field": {"resolution": 40}, "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2),
                    "unit": 1.0, "bake": {"voxel_size": 0.125}}
-    assert got == {"image": {"width": 60, "height": 30, "background": [0.0015, 0.0015, 0.0023]},
+    assert got == {"fps": 24.0, "frame": 1.0, "image": {"width": 60, "height": 30, "background": [0.0015, 0.0015, 0.0023]},
                    "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
                              "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
                    "bake": {"lighting": "scene"}}
