@@ -22,7 +22,8 @@ from .field.grid import Grid
 from .field.sources import VOLUME_UP
 from .output.formats import FORMATS, extensions, format_of
 from .output.view import check_view
-from .render.frame import render, render_frames
+from .description.schema import validate
+from .render.frame import check_image_memory, render, render_frames
 from .texture import presets
 from .texture.operations import OPS
 
@@ -108,6 +109,12 @@ def _parser():
                    help="[object] animate a number linearly over --frames, e.g. warp.frequency=1:4 (a preset parameter, "
                         "as --param names it), r_outer=0.1:0.3, blend=0:0.5, or a dotted scene path such as "
                         "camera.position.0=4:6; repeatable")
+    r.add_argument("--chunk", type=int, metavar="N",
+                   help="with --frames: render at most N frames from START (a render farm task's chunk of "
+                        "the range)")
+    r.add_argument("--dask", metavar="ADDRESS",
+                   help="render the frames as tasks on a Dask cluster: a scheduler's address (tcp://host:8786) "
+                        "or local:N (N worker processes here); needs pip install -r requirements-farm.txt")
     r.add_argument("--view", default="standard",
                    help="the view transform of the PNG: standard (the sRGB transfer function, Blender's Standard; "
                         "the default), raw (the scene-linear values), or a view of the OpenColorIO config the OCIO "
@@ -287,17 +294,43 @@ def _render(args):
 
     def write(path, img):
         fmt.write(path, img, view=view)
+    todo = frames(scene) if scene.get("animation") else None
+    if args.chunk is not None:
+        if todo is None or args.chunk < 1:
+            raise ValueError("--chunk N needs --frames START END (or an animated scene) and N >= 1")
+        todo = todo[:args.chunk]
+    if args.dask:
+        _render_dask(scene, todo, args, view)
+        return
     t = time.perf_counter()
-    if not scene.get("animation"):
+    if todo is None:
         img, info = render(scene)
         write(args.out, img)
         _report(args.out, img, info, t)
         return
-    for frame, img, info in render_frames(scene, frames=frames(scene)):
+    for frame, img, info in render_frames(scene, frames=todo):
         path = frame_path(args.out, frame)
         write(path, img)
         _report(path, img, info, t)
         t = time.perf_counter()
+
+
+def _render_dask(scene, todo, args, view):
+    """The frames as tasks on a Dask cluster (``core.farm``), the scene checked here first."""
+    from . import farm
+    if todo is None:
+        raise ValueError("--dask renders frames: give --frames START END (or an animated scene)")
+    checked = validate(scene, todo[0])
+    check_image_memory(checked["image"]["width"], checked["image"]["height"])
+    client, cluster = farm.connect(args.dask)
+    try:
+        t = time.perf_counter()
+        done = farm.render_frames(scene, todo, args.out, client, view=view, progress=lambda line: print(line, flush=True))
+        print(f"{len(done)} frames in {time.perf_counter() - t:.1f} s on {len({r['worker'] for r in done})} workers")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _report(path, img, info, t):

@@ -35,7 +35,7 @@ def test_nrrd_round_trip_attached(tmp_path, rng, encoding):
     h = read_nrrd(tmp_path / "a.nrrd")
     assert np.array_equal(h.values, g.values)
     assert np.allclose(h.spacing, g.spacing) and np.allclose(h.origin, g.origin)
-    assert not list(tmp_path.glob(".tmp-*"))
+    assert not list(tmp_path.glob(".*.tmp-*"))
 
 
 @pytest.mark.parametrize("encoding, data", [("raw", lambda b: b), ("gzip", gzip.compress)])
@@ -115,7 +115,7 @@ def test_png_round_trip_and_atomic_write(tmp_path, rng):
     assert back.shape == (7, 9, 4) and back.dtype == np.uint8
     assert back[0, 0].tolist() == [255, 0, 0, 128]
     np.testing.assert_array_equal(back[1:], np.round(img[1:] * 255).astype(np.uint8))
-    assert not list(tmp_path.glob(".tmp-*"))
+    assert not list(tmp_path.glob(".*.tmp-*"))
     with pytest.raises(ValueError, match="shape"):
         write_png(tmp_path / "b.png", np.zeros((4, 4)))
     assert not (tmp_path / "b.png").exists()

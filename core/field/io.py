@@ -156,13 +156,18 @@ def read_nrrd(path):
     return Grid(values, as_spacing(spacing_xyz[::-1]), origin_xyz[::-1])
 
 
+def temp_prefix(path):
+    """The name a temporary file written for ``path`` starts with: ``.<name>.tmp-``."""
+    return f".{os.path.basename(path)}.tmp-"
+
+
 def _temp_beside(path, what):
     """A new temporary file in ``path``'s folder: (fd, name); ValueError naming ``path``."""
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise ValueError(f"{what} {path}: the folder {folder} does not exist")
-    try:
-        return tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    try:  # named after the file, so a run that died writing it is known by its leftovers
+        return tempfile.mkstemp(prefix=temp_prefix(path), dir=folder)
     except OSError as e:
         raise ValueError(f"{what} {path}: cannot write in {folder} ({e.strerror})") from None
 
