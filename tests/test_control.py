@@ -320,7 +320,7 @@ def test_cli_clip_mesh_applies_the_texture_inside_it(tmp_path):
 
 
 @pytest.mark.parametrize("args, match", [
-    (["--param", "warp.frequncy=3"], "warp shares frequency, amplitude, octaves, not 'frequncy'"),
+    (["--param", "warp.frequncy=3"], "warp shares frequency, amplitude, octaves, flow, evolve, not 'frequncy'"),
     (["--param", "speed=3"], "OP.NAME=VALUE"),
     (["--param", "warp.frequency=fast"], "is not a number"),
     (["--clip", "field:"], "needs a file after the colon"),

@@ -156,8 +156,9 @@ def test_octave_sums_taken_in_parts_are_the_whole_bit_for_bit(rng, octaves, abso
 def test_a_split_warp_finishes_as_the_whole_warp_inside_its_box(rng, kind, axes):
     from types import SimpleNamespace
     from core.texture.operations import OPS
-    st = {"op": "warp", "kind": kind, "amplitude": 0.8, "frequency": 1.7, "octaves": 5, "axes": axes, "sign": -1.0}
-    ctx = SimpleNamespace(seed=2, index=1)
+    st = {"op": "warp", "kind": kind, "amplitude": 0.8, "frequency": 1.7, "octaves": 5, "axes": axes, "sign": -1.0,
+          "flow": [0.1, 0.0, 0.5], "evolve": 1.0}
+    ctx = SimpleNamespace(seed=2, index=1, time=0.7)  # flowing and evolving: the parts still make the whole
     p = rng.uniform(-5, 5, (3000, 3))
     whole = OPS["warp"].evaluate(st, p, ctx)
     q, lo, hi, finish = OPS["warp"].split(st, p, ctx, 2)

@@ -222,7 +222,7 @@ def test_bake_volume_writes_a_vdb_that_blender_loads_and_cycles_renders(suzanne,
     assert vol.grids.load()
     grids = {g.name: (g.data_type, g.channels) for g in vol.grids}
     assert grids == {"density": ("FLOAT", 1), "color": ("VECTOR_FLOAT", 3), "emission": ("VECTOR_FLOAT", 3),
-                     "temperature": ("FLOAT", 1)}  # the default preset is fire
+                     "temperature": ("FLOAT", 1), "velocity": ("VECTOR_FLOAT", 3)}  # the default preset is fire, rising
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     bg, baked, info = fresh.core.scene.bake(scene)
     assert 0 < info["active"] < info["voxels"]  # sparse
