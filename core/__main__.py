@@ -13,16 +13,15 @@ import time
 import numpy as np
 
 from .description.animation import frame_path, frames
-from .description.objects import SCENE_ONLY
 from .description.control import clip_syntax, parse_clip, two_sided
-from .description.schema import DEFAULT
+from .description.objects import SCENE_ONLY
+from .description.schema import DEFAULT, validate
 from .field import io, shapes
 from .field.distance import METHODS, distance_field, segment, surface_voxels
 from .field.grid import Grid
 from .field.sources import VOLUME_UP
 from .output.formats import FORMATS, extensions, format_of
 from .output.view import check_view
-from .description.schema import validate
 from .render.frame import check_image_memory, render, render_frames
 from .texture import presets
 from .texture.operations import OPS

@@ -38,7 +38,9 @@ def _distributed():
 
 def connect(address):
     """(client, cluster) for ``address``: a scheduler's ("tcp://host:8786") or "local:N", a
-    local cluster of N single-threaded worker processes (cluster None for an address)."""
+    local cluster of N single-threaded worker processes (cluster None for an address). A
+    cluster's own workers should run with ``HYPERTEXTURE_THREADS`` set to their cores each,
+    and without Dask's ``MALLOC_TRIM_THRESHOLD_`` (``distributed.nanny.pre-spawn-environ``)."""
     distributed = _distributed()
     if address.startswith("local:"):
         try:
@@ -47,8 +49,22 @@ def connect(address):
             n = 0
         if n < 1:
             raise ValueError(f"--dask local:N needs a number of workers N >= 1, got {address!r}")
-        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address=None)
+        # One core a worker: each marches on one thread (core.field.parallel.THREADS), set in
+        # the environment the worker processes start from. And glibc's own malloc trimming:
+        # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536, which makes the march's large NumPy
+        # temporaries about four times slower (measured: 2.3 s a frame against 0.6 s).
+        import dask
+        before = os.environ.get("HYPERTEXTURE_THREADS")
+        os.environ["HYPERTEXTURE_THREADS"] = "1"
+        try:
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                   dashboard_address=None)
+        finally:
+            if before is None:
+                del os.environ["HYPERTEXTURE_THREADS"]
+            else:
+                os.environ["HYPERTEXTURE_THREADS"] = before
         return distributed.Client(cluster), cluster
     try:
         return distributed.Client(address, timeout="20s"), None

@@ -74,7 +74,8 @@ def _placement(obj):
     scales a scan; it does not turn one)."""
     loc, rot, scale = obj.matrix_world.decompose()
     k = float(scale[0])
-    if abs(rot.angle) > 1e-6 or not math.isclose(k, scale[1], rel_tol=1e-6) or not math.isclose(k, scale[2], rel_tol=1e-6):
+    even = all(math.isclose(k, float(x), rel_tol=1e-6) for x in scale)
+    if abs(rot.angle) > 1e-6 or not even:
         raise ValueError(f"'{obj.name}' holds a volume file, which it can move and scale evenly but not turn or "
                          "stretch: clear its rotation and give it one scale on all axes")
     out = {}

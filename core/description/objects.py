@@ -112,17 +112,17 @@ def split(scene):
     out = []
     count = len(scene["objects"])
     for i, (name, entry) in enumerate(zip(names, scene["objects"])):
-        own = copy.deepcopy(shared)
+        # Shallow: validation copies what it keeps, and an object's inline mesh is not copied here.
+        own = dict(shared)
         for k, v in entry.items():
             if k == "name":
                 continue
             merged = k in _MERGED and isinstance(v, dict) and isinstance(own.get(k), dict)
-            own[k] = {**own[k], **copy.deepcopy(v)} if merged else copy.deepcopy(v)
+            own[k] = {**own[k], **v} if merged else v
         if shared.get("animation"):
             own["animation"] = _tracks_for(shared["animation"], i, count)
         out.append((name, own))
     return out
-
 
 
 def single(scene, what):

@@ -6,7 +6,20 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
-THREADS = 2
+def _threads():
+    """Threads a process works with: 2, or ``HYPERTEXTURE_THREADS`` (a farm's worker
+    processes, one a core, take 1)."""
+    text = os.environ.get("HYPERTEXTURE_THREADS", "2")
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"HYPERTEXTURE_THREADS must be a whole number >= 1, got {text!r}")
+    return n
+
+
+THREADS = _threads()
 
 
 def map_chunks(fn, items, threads=None, tick=None):
