@@ -66,3 +66,21 @@ def test_a_missing_file_fails_the_task_in_one_line(fresh, tmp_path):
     assert r.returncode != 0
     errors = [line for line in (r.stdout + r.stderr).splitlines() if "error: " in line]
     assert errors and errors[0].endswith("nowhere.blend: Blender could not open it"), r.stdout[-2000:]
+
+
+@pytest.mark.skipif(OPENJD is None, reason="openjd-cli is not installed (pip install openjd-cli)")
+def test_a_missing_input_of_a_saved_file_fails_the_task_in_one_line(fresh, tmp_path):
+    """A volume file the .blend names relatively (//) that is not beside it on the farm."""
+    bpy.ops.object.empty_add()
+    holder = bpy.context.active_object
+    holder.hypertexture.enabled = True
+    holder.hypertexture.source = "VOLUME"
+    holder.hypertexture.volume_path = "//scans/head.nrrd"
+    bpy.context.scene.render.filepath = "//frames/f_####"
+    blend = tmp_path / "shot.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    r = _job(tmp_path, blend, end=1, chunk=1)
+    assert r.returncode != 0
+    errors = [line for line in (r.stdout + r.stderr).splitlines() if "error: " in line]
+    assert errors and str(tmp_path / "scans" / "head.nrrd") in errors[0], r.stdout[-2000:]
+    assert not (tmp_path / "frames").exists()
