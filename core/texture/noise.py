@@ -142,11 +142,11 @@ def _octave_offset(seed, i):
 @lru_cache(maxsize=256)
 def _octave_drift(seed, i):
     """The direction octave i drifts in as its pattern evolves (a unit vector of its own,
-    so the octaves' drifts do not add up to a net flow), times 2**(i/3): finer eddies
-    turn over faster, as in turbulence (Kolmogorov's time scale of an eddy of size l
-    goes as l**(2/3), and its cells as 2**(-i))."""
+    so the octaves' drifts do not add up to a net flow), times 2**(2i/3): finer eddies
+    turn over faster, as in turbulence (Kolmogorov: an eddy of size l turns over in a time
+    that goes as l**(2/3), and octave i's cells are 2**-i the size of the first's)."""
     v = np.random.default_rng([int(seed or 0), i, 7]).normal(size=3)
-    out = v / np.linalg.norm(v) * 2.0 ** (i / 3)
+    out = v / np.linalg.norm(v) * 2.0 ** (2 * i / 3)
     out.setflags(write=False)
     return out
 
