@@ -65,7 +65,7 @@ def figures(size):
     return out
 
 
-MELTING = {"source": SPHERE, "texture": {"preset": "melt", "amplitude": 0.3}, "camera": SIDE,
+MELTING = {"source": SPHERE, "texture": {"preset": "melt", "amplitude": 0.3, "flow": [0, 0, 0]}, "camera": SIDE,
            "animation": {"frames": [1, 4], "tracks": [
                {"path": "texture.frequency", "keys": [[1, 1.0], [4, 6.0]]}]}}
 

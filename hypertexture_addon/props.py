@@ -267,8 +267,9 @@ def apply_look(obj, look):
 
 
 def forget_look(ht):
-    for key in [k for k in ht.keys() if k in set(CLASSES[-2].__annotations__)
-                or any(k in op.shared for op in OPS.values())]:
+    """Remove what ``saved_look`` read from the scene's group."""
+    look = set(CLASSES[-2].__annotations__)
+    for key in [k for k in ht.keys() if k in look or any(k in op.shared for op in OPS.values())]:
         del ht[key]
 
 

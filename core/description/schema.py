@@ -45,8 +45,8 @@ DEFAULT = {
     "march": {"skip": True, "jitter": True, "epsilon": 1e-3},
     "seed": 0,
 }
-KEYS = {"fps", "frame", "name", "objects", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light", "image",
-        "march", "bake", "seed", "animation"}
+KEYS = {"objects", "name", "source", "field", "unit", "r_inner", "r_outer", "texture", "layers", "camera", "light",
+        "image", "march", "bake", "seed", "fps", "frame", "animation"}
 BAKE_PARAMS = {  # a baked volume's voxels (core.output.bake)
     "voxel_size": Param(0.0, 0, 1e9, doc="world units; 0: from the texture's finest length"),
     "detail": Param(1.0, 0.05, 16, doc="voxels per finest length, when voxel_size is 0"),

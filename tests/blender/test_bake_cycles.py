@@ -15,7 +15,7 @@ import os
 import numpy as np
 import pytest
 
-from tests.blender.test_addon import image_array, need_openvdb, png_as_saved
+from tests.blender.test_addon import image_array, need_openvdb, png_as_saved, premultiplied
 
 try:
     import bpy
@@ -65,10 +65,6 @@ def _cycles(path, samples):
     return image_array(bpy.data.images.load(str(path)))
 
 
-def _premultiplied(rgba):
-    return np.concatenate([rgba[..., :3] * rgba[..., 3:4], rgba[..., 3:4]], axis=2)
-
-
 def _png(sc):
     st = sc.render.image_settings
     st.file_format, st.color_mode, st.color_depth = "PNG", "RGBA", "8"
@@ -112,7 +108,7 @@ def compare(fresh, tmp_path, preset, sun, samples, step=0.0):
         sc.view_settings.view_transform = view
         rendered.save_render(str(tmp_path / f"cycles_{view}.png"), scene=_png(sc))
         bpy.data.images["Hypertexture"].save_render(str(tmp_path / f"mine_{view}.png"), scene=_png(sc))
-        seen = [_premultiplied(png_as_saved(tmp_path / f"{who}_{view}.png")) for who in ("cycles", "mine")]
+        seen = [premultiplied(png_as_saved(tmp_path / f"{who}_{view}.png")) for who in ("cycles", "mine")]
         out[view] = _compare(*seen)
     print(preset, out)
     if os.environ.get("HT_DUMP"):  # both images side by side, for looking at
