@@ -286,17 +286,6 @@ def _soup(seed, boxes=8, strays=12):
     return tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3)
 
 
-def test_connected_parts_counts_by_position():
-    from core.field.mesh.topology import connected_parts, weld
-    v, f = box_mesh()
-    assert np.array_equal(connected_parts(weld(v, f)), np.zeros(12))
-    assert np.array_equal(connected_parts(weld(*_unwelded(v, f))), np.zeros(12))  # an STL's own vertices
-    two = combine([(v, f), (v + 5.0, f)])
-    assert np.array_equal(connected_parts(weld(*two)), np.repeat([0, 1], 12))
-    sv, sf = icosphere(2, 1.0)
-    assert np.unique(connected_parts(weld(*combine([two, (sv, sf)])))).size == 3
-
-
 def test_a_part_resting_slightly_inside_another_keeps_its_signs():
     """A sphere whose bottom pole sinks 0.01 into a box (the pawn's head in its neck): the
     pole's fan is cut near its corner while every centroid sees a clean 1/2, and voxels
@@ -345,7 +334,10 @@ def test_weld_tolerance_merges_vertices_that_nearly_coincide():
     d = g.values.ravel()
     sure = (np.abs(np.abs(w) - 0.5) > 0.1) & (np.abs(d) > 1e-6)  # voxels on a face: either sign
     assert np.all((d[sure] < 0) == (np.abs(w[sure]) > 0.5))
-    assert _wrong_signs(jitter, f, 0.05, 0.3)[0] > 10  # without the tolerance the soup fails
+    # Without the tolerance the soup stays a soup, but its exact winding number is the
+    # prism's off the 1e-7 gaps, and so are its signs.
+    bad, total = _wrong_signs(jitter, f, 0.05, 0.3)
+    assert total > 1000 and bad == 0
 
 
 def _write_binary_stl(path, v, f):
@@ -377,10 +369,10 @@ def test_shared_meshes_round_tripped_through_stl_keep_their_fields(tmp_path, nam
 def _lattice_case(v, f, n=24):
     """A closed mesh in index units on an n^3 lattice: every point's crossing count, and
     the exact winding number's whole value where it is clear of the surface."""
-    from core.field.mesh.winding import lattice_winding
+    from core.field.mesh.winding import lattice_winding_grid
     zyx = np.indices((n, n, n)).reshape(3, -1).T
     p = zyx[:, ::-1].astype(np.float64)
-    got = lattice_winding(Triangles(v, f).verts, (n, n, n), zyx)
+    got = lattice_winding_grid(Triangles(v, f).verts, (n, n, n)).ravel()
     exact = winding_number(Triangles(v, f), p, exact_below=10**9)
     clear = np.abs(brute(v, f, p)) > 1e-6  # points on the surface may go either way
     return got, exact, clear
@@ -419,21 +411,6 @@ def test_crossing_counts_are_the_whole_winding_number_of_closed_surfaces(case):
         assert (got == -1).sum() > 100
 
 
-def test_closed_faces_tell_closed_parts_from_sheets_and_rims():
-    from core.field.mesh.distance import closed_faces, weld
-    box = box_mesh()
-    sheet = (np.array([[0, 0, 5.0], [1, 0, 5], [0, 1, 5]]), np.array([[0, 1, 2]]))
-    v, f = combine([box, sheet])
-    assert np.array_equal(closed_faces(weld(v, f)), np.r_[np.ones(12, bool), False])
-    v, f = _unwelded(*box)
-    assert closed_faces(weld(v, f)).all()  # closed by position, whatever the indices
-    bv, bf = box
-    assert not closed_faces(bf[1:]).any()  # a box missing a face has a rim
-    flipped = bf.copy()
-    flipped[0] = flipped[0, ::-1]  # one face against its neighbours: its edges are not matched
-    assert not closed_faces(flipped).any()
-
-
 @pytest.mark.parametrize("pairs", [1 << 17, 100])  # one chunk; chunks shorter than a run
 def test_winding_on_lines_is_the_exact_sum_on_runs_and_lone_points(pairs, monkeypatch):
     import core.field.mesh.winding
@@ -453,37 +430,48 @@ def test_winding_on_lines_is_the_exact_sum_on_runs_and_lone_points(pairs, monkey
 
 def test_a_small_box_poking_through_the_middle_of_a_large_face():
     # The small box crosses the large triangle away from its centroid, corners and edge
-    # midpoints, where a winding-number probe would not see the cut; the triangle-triangle
-    # test does, and voxels inside the small box just above the large face, nearest to it,
-    # are inside.
+    # midpoints, where a winding-number probe would not see the cut; voxels inside the small
+    # box just above the large face, nearest to it, are inside.
     vb, fb = box_mesh((4.0, 4.0, 4.0))
     vs, fs = box_mesh((0.5, 0.5, 0.6), (-1.0, -1.3, 2.0))
     v, f = combine([(vb, fb), (vs, fs)])
-    from core.field.mesh.distance import weld, connected_parts
-    from core.field.mesh.triangles import crossed_faces
-    fw = weld(v, f)
-    crossed = crossed_faces(Triangles(v, f), fw, connected_parts(fw), across=True)
-    assert crossed[2] and not crossed[3]  # the top's triangle (4, 5, 6), not (5, 7, 6)
-    assert crossed[12:].sum() == 8  # the small box's sides, not its top and bottom
     bad, total = _wrong_signs(v, f, 0.05, 0.3)
     assert total > 10000 and bad == 0
 
 
-def test_crossed_faces_on_pairs_of_triangles():
-    from core.field.mesh.triangles import crossed_faces
-    t = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0]])
-    cases = {  # second triangle, whether they meet
-        "through": (np.array([[0.5, 0.5, -1], [0.5, 0.5, 1], [3, 3, 0.2]]), True),
-        "beside": (np.array([[3.0, 3, -1], [3, 3, 1], [5, 5, 0.2]]), False),
-        "above": (np.array([[0.5, 0.5, 0.1], [1, 0.5, 0.1], [0.5, 1, 0.3]]), False),
-        "edge poking through the middle": (np.array([[0.6, 0.6, -1], [0.7, 0.6, 1], [5, 5, 5]]), True),
-        "touching at a point": (np.array([[0.5, 0.5, 0], [1, 1, 1], [0, 1, 1]]), True),
-        "coplanar overlap": (np.array([[0.5, 0.5, 0], [3, 0.5, 0], [0.5, 3, 0]]), True),
-    }
-    for name, (other, meet) in cases.items():
-        v = np.concatenate([t, other])
-        f = np.array([[0, 1, 2], [3, 4, 5]])
-        assert list(crossed_faces(Triangles(v, f), f)) == [meet, meet], name
-    # neighbours across an edge or a vertex are left out, however they fold
-    v = np.concatenate([t, [[1, -1, 1.0]]])
-    assert not crossed_faces(Triangles(v, np.array([[0, 1, 2], [0, 1, 3]])), np.array([[0, 1, 2], [0, 1, 3]])).any()
+def _bumpy_open_sphere(sub):
+    """Faces smaller than the voxels below, bumps, and two holes: patches, rims and caps."""
+    v, f = icosphere(sub, 1.0)
+    x, y, z = v.T
+    v = v * (1 + 0.08 * np.sin(5 * x + 1) * np.cos(4 * y))[:, None]
+    c = v[f].mean(axis=1)
+    keep = (c[:, 2] > -0.7) & (np.linalg.norm(c - [0.9, 0.3, 0.0], axis=1) > 0.25)
+    return v, f[keep]
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_faces_smaller_than_voxels_are_exact_and_signed_on_every_band_voxel(closed):
+    """Patches of small faces (and, on the open sphere, rim faces with their own regions)
+    against brute force over every face at every band voxel, and the sign against the
+    exact winding number."""
+    from core.field.mesh import patches
+    from core.field.mesh.sign import edges
+    from core.field.mesh.topology import weld
+    v, f = icosphere(4, 1.0) if closed else _bumpy_open_sphere(4)
+    h = 0.17  # edges are about 0.08
+    g = mesh_distance_field(v, f, h, 3 * h)
+    fw = weld(v, f)
+    _, fwd, back, inv = edges(fw)
+    soft = patches.soft_faces(Triangles(v, f), fw, fwd, back, inv, h)
+    assert soft.mean() > (0.99 if closed else 0.8) and (closed or not soft.all())
+    p = world_points(g)
+    d = g.values.ravel().astype(np.float64)
+    band = np.flatnonzero(np.abs(d) < 3 * h * (1 - 1e-6))
+    assert band.size > 2000
+    truth = brute(v, f, p[band])
+    np.testing.assert_allclose(np.abs(d[band]), truth, rtol=2e-7, atol=1e-12)
+    w = winding_number(Triangles(v, f), p[band], exact_below=10**9)
+    clear = truth > 1e-6
+    assert np.array_equal((d[band] < 0)[clear], (np.abs(w) > 0.5)[clear])
+    if not closed:
+        assert ((np.abs(w) > 0.5) & (np.abs(w) < 0.9)).any()  # the holes' caps mattered

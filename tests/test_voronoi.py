@@ -225,3 +225,34 @@ def test_voxels_just_past_a_prism_side_or_an_edge_end_are_flagged():
         assert np.all(margin[under])
         flagged[kind] = flagged.get(kind, 0) + int(under.sum())
     assert flagged["edge"] > 0 and flagged["face"] > 0
+
+
+def test_a_vertex_region_lies_within_its_fans_normal_cone():
+    """What patches rely on: at a manifold vertex, every direction d of its Voronoi region
+    (d . (W - V) <= 0 for every neighbour W) lies within beta of +-a, a the fan's mean
+    normal and beta the largest angle from a to a face normal; random fans, convex,
+    saddle-shaped and folded."""
+    rng = np.random.default_rng(1)
+    D = rng.normal(size=(20000, 3))
+    D /= np.linalg.norm(D, axis=1, keepdims=True)
+    seen = 0
+    for _ in range(800):
+        k = int(rng.integers(3, 9))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        if np.max(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) >= 0.95 * np.pi:
+            continue
+        r = rng.uniform(0.5, 2, k)
+        W = np.stack([r * np.cos(ang), r * np.sin(ang), rng.normal(scale=rng.choice([0.1, 0.5, 1.5]), size=k)], 1)
+        n = np.cross(W, np.roll(W, -1, 0))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        a = n.sum(0)
+        if np.linalg.norm(a) < 1e-9:
+            continue
+        a /= np.linalg.norm(a)
+        beta = np.arccos(np.clip(n @ a, -1, 1)).max()
+        inside = D[(D @ W.T <= 0).all(1)]
+        if beta >= 0.49 * np.pi or not inside.size:
+            continue
+        seen += 1
+        assert np.arccos(np.clip(np.abs(inside @ a), 0, 1)).max() <= beta + 1e-9
+    assert seen > 100

@@ -39,24 +39,19 @@ def icosphere(subdivisions=2, radius=1.0):
     f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
          (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
          (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    verts = [np.array(p, dtype=np.float64) / np.linalg.norm(p) for p in v]
-    faces = f
-    for _ in range(subdivisions):
-        cache, new = {}, []
-
-        def mid(i, j):
-            key = (min(i, j), max(i, j))
-            if key not in cache:
-                m = verts[i] + verts[j]
-                verts.append(m / np.linalg.norm(m))
-                cache[key] = len(verts) - 1
-            return cache[key]
-
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        faces = new
-    return np.array(verts) * radius, np.array(faces, dtype=np.int64)
+    verts = np.array(v, dtype=np.float64)
+    verts /= np.linalg.norm(verts, axis=1, keepdims=True)
+    faces = np.array(f, dtype=np.int64)
+    for _ in range(subdivisions):  # each edge's midpoint once, pushed onto the sphere
+        e = np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2), axis=1)
+        pairs, mid = np.unique(e, axis=0, return_inverse=True)
+        m = verts[pairs[:, 0]] + verts[pairs[:, 1]]
+        verts = np.concatenate([verts, m / np.linalg.norm(m, axis=1, keepdims=True)])
+        ab, bc, ca = (mid.reshape(-1, 3) + len(verts) - len(pairs)).T
+        a, b, c = faces.T
+        faces = np.stack([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1), np.stack([c, ca, bc], 1),
+                          np.stack([ab, bc, ca], 1)], axis=1).reshape(-1, 3)
+    return verts * radius, faces
 
 
 def box_mesh(size=(1.0, 1.0, 1.0), centre=(0.0, 0.0, 0.0)):

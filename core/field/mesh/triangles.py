@@ -18,6 +18,15 @@ def unit(v, floor=0.0):
     return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
 
 
+def _cross(x, y):
+    """x cross y along the last axis, broadcast: np.cross's general path costs 3x this."""
+    out = np.empty(np.broadcast_shapes(x.shape, y.shape))
+    out[..., 0] = x[..., 1] * y[..., 2] - x[..., 2] * y[..., 1]
+    out[..., 1] = x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2]
+    out[..., 2] = x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
+    return out
+
+
 def triangulate(faces):
     """Fan-triangulate polygons: an (m, k) int array or a list of index sequences -> (t, 3)."""
     if isinstance(faces, np.ndarray) and faces.ndim == 2:
@@ -66,23 +75,34 @@ class Triangles:
     """Per-triangle constants for distance queries (all float64, shape (m, ...))."""
 
     def __init__(self, v, f):
-        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        # The corners once, (m, 3, 3); a, b and c are views of them, the edges formed when
+        # asked (a million faces cost about 220 bytes each here, the most of a mesh field's
+        # memory).
+        self.verts = np.asarray(v, dtype=np.float64)[f]
+        a, b, c = self.verts[:, 0], self.verts[:, 1], self.verts[:, 2]
         self.a, self.b, self.c = a, b, c
-        self.e = np.stack([b - a, c - b, a - c], axis=1)  # edges from vertex i to i+1
-        n = np.cross(b - a, c - a)
+        e = self.e
+        n = _cross(e[:, 0], -e[:, 2])
         self.n = n
         nn = np.einsum("ij,ij->i", n, n)
-        ee = np.einsum("ijk,ijk->ij", self.e, self.e)
+        ee = np.einsum("ijk,ijk->ij", e, e)
         scale = np.maximum(ee.max(axis=1), 1e-300)
         # Zero-area (collinear or repeated vertices): no face region, only edges/points.
         self.flat = nn <= 1e-24 * scale * scale
         self.inv_nn = np.where(self.flat, 0.0, 1.0 / np.where(self.flat, 1.0, nn))
         self.ee = ee
         self.inv_ee = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
-        self.m = np.cross(n[:, None, :], self.e)  # in-plane inward edge normals
-        self.centroid = (a + b + c) / 3.0
-        self.verts = np.stack([a, b, c], axis=1)
+        self.m = _cross(n[:, None, :], e)  # in-plane inward edge normals
         self._tree = None
+
+    @property
+    def e(self):
+        """Edges from corner i to corner i + 1, (m, 3, 3): formed when asked, not kept."""
+        return np.roll(self.verts, -1, axis=1) - self.verts
+
+    @property
+    def centroid(self):
+        return self.verts.mean(axis=1)
 
     def __len__(self):
         return self.a.shape[0]
@@ -143,114 +163,33 @@ def point_triangle_distance(points, a, b, c):
 
 
 
+_CHUNK = 1 << 13  # pairs per step: the kernel's dozen temporaries then stay in cache (6x faster than 1M)
+
+
 def _pair_d2(tri, ids, px, py, pz):
-    """Squared distances for broadcast pairs: triangle rows ``ids`` (T, 1) vs points (T, K)."""
-    a = tri.a[ids]  # (T, 1, 3)
-    apx, apy, apz = px - a[..., 0], py - a[..., 1], pz - a[..., 2]
-    inside = ~tri.flat[ids]
-    best = None
-    for i in range(3):
-        s = tri.verts[ids, i]
-        sx, sy, sz = px - s[..., 0], py - s[..., 1], pz - s[..., 2]
-        m = tri.m[ids, i]
-        inside = inside & (sx * m[..., 0] + sy * m[..., 1] + sz * m[..., 2] >= 0)
-        e = tri.e[ids, i]
-        dot = sx * e[..., 0] + sy * e[..., 1] + sz * e[..., 2]
-        t = np.clip(dot * tri.inv_ee[ids, i], 0.0, 1.0)
-        d = sx * sx + sy * sy + sz * sz - t * (2.0 * dot - t * tri.ee[ids, i])
-        best = d if best is None else np.minimum(best, d)
-    n = tri.n[ids]
-    h = apx * n[..., 0] + apy * n[..., 1] + apz * n[..., 2]
-    face = h * h * tri.inv_nn[ids]
-    out = np.where(inside, np.minimum(face, best), best)
-    return np.maximum(out, 0.0)
-
-
-_BOX_PAIRS = 1 << 20  # candidate pairs of the sweep per chunk
-
-
-def crossed_faces(tri, f, part=None, across=False):
-    """Per triangle: whether another triangle that shares no vertex with it meets it.
-
-    ``f`` indexes vertices by position (``core.field.mesh.weld``), so neighbours across an edge
-    or a vertex are left out however the file shares vertices. ``across``: only triangles
-    of another connected part (``part``) count. Candidates are pairs whose boxes overlap
-    (a sweep along the mesh's longest axis); two triangles not in one plane meet iff an
-    edge of one meets the other (an end of their common segment on the planes' line lies
-    on an edge of one of them, inside the other), and a segment meets a triangle iff its
-    ends are not strictly on one side of the plane and the point where it crosses is
-    inside or on the triangle's edges. Coplanar pairs whose boxes overlap count as
-    meeting, and so do touching ones: a false "yes" only makes voxels ask for their own
-    winding number.
-    """
-    m = len(tri)
-    out = np.zeros(m, dtype=bool)
-    if m < 2:
-        return out
-    lo, hi = tri.verts.min(axis=1), tri.verts.max(axis=1)
-    axis = int(np.argmax(hi.max(axis=0) - lo.min(axis=0)))
-    order = np.argsort(lo[:, axis], kind="stable")
-    lo, hi = lo[order], hi[order]  # sorted by the sweep axis; rows of ``order``
-    end = np.searchsorted(lo[:, axis], hi[:, axis], "right")
-    count = np.maximum(end - np.arange(m) - 1, 0)  # later boxes starting within this one
-    csum = np.cumsum(count)
-    others = [np.ascontiguousarray(lo[:, k]) for k in range(3) if k != axis], \
-        [np.ascontiguousarray(hi[:, k]) for k in range(3) if k != axis]
-    start = 0
-    while start < m:
-        stop = max(int(np.searchsorted(csum, (csum[start - 1] if start else 0) + _BOX_PAIRS, "right")), start + 1)
-        c = count[start:stop]
-        i = np.repeat(np.arange(start, stop), c)
-        j = i + 1 + np.arange(i.size) - np.repeat(np.cumsum(c) - c, c)
-        for low, high in zip(*others):  # one axis at a time: 1-D gathers, fewer pairs each
-            keep = (low[i] <= high[j]) & (low[j] <= high[i])
-            i, j = i[keep], j[keep]
-        a, b = order[i], order[j]
-        keep = ~(f[a][:, :, None] == f[b][:, None, :]).any(axis=(1, 2))
-        if across:
-            keep &= part[a] != part[b]
-        a, b = a[keep], b[keep]
-        hit = _faces_meet(tri, a, b)
-        out[a[hit]] = True
-        out[b[hit]] = True
-        start = stop
+    """Exact squared distances for pairs: triangles ``ids`` (n,) against points (px, py, pz),
+    each (n,). Rows of the per-triangle constants are gathered whole (one take per array,
+    not one per component)."""
+    ids = np.asarray(ids).ravel()
+    out = np.empty(ids.size)
+    V9, M9 = tri.verts.reshape(-1, 9), tri.m.reshape(-1, 9)
+    for lo in range(0, ids.size, _CHUNK):
+        t = ids[lo:lo + _CHUNK]
+        x, y, z = px[lo:lo + _CHUNK], py[lo:lo + _CHUNK], pz[lo:lo + _CHUNK]
+        V, M = np.take(V9, t, axis=0), np.take(M9, t, axis=0)
+        E = np.roll(V, -3, axis=1) - V  # edge i from corner i to i + 1, as the constants' own
+        N, ee, inv_ee = np.take(tri.n, t, axis=0), np.take(tri.ee, t, axis=0), np.take(tri.inv_ee, t, axis=0)
+        inside = ~np.take(tri.flat, t)
+        best = None
+        for i in range(3):
+            sx, sy, sz = x - V[:, 3 * i], y - V[:, 3 * i + 1], z - V[:, 3 * i + 2]
+            inside &= sx * M[:, 3 * i] + sy * M[:, 3 * i + 1] + sz * M[:, 3 * i + 2] >= 0
+            dot = sx * E[:, 3 * i] + sy * E[:, 3 * i + 1] + sz * E[:, 3 * i + 2]
+            s = np.clip(dot * inv_ee[:, i], 0.0, 1.0)
+            d = sx * sx + sy * sy + sz * sz - s * (2.0 * dot - s * ee[:, i])
+            best = d if best is None else np.minimum(best, d)
+            if i == 0:
+                h = sx * N[:, 0] + sy * N[:, 1] + sz * N[:, 2]
+        face = h * h * np.take(tri.inv_nn, t)
+        out[lo:lo + _CHUNK] = np.maximum(np.where(inside, np.minimum(face, best), best), 0.0)
     return out
-
-
-def _faces_meet(tri, a, b):
-    """Whether triangles a and b (paired rows) meet; coplanar pairs count as meeting."""
-    V, W = tri.verts[a], tri.verts[b]
-    na, nb = tri.n[a], tri.n[b]
-    sa = np.einsum("kj,kij->ki", nb, V - W[:, :1])  # a's corners against b's plane
-    sb = np.einsum("kj,kij->ki", na, W - V[:, :1])
-    scale = np.abs(sa).max(axis=1) + np.abs(sb).max(axis=1)
-    flat = (np.abs(sa).max(axis=1) <= 1e-12 * scale) | (np.abs(sb).max(axis=1) <= 1e-12 * scale) | \
-        tri.flat[a] | tri.flat[b]
-    apart = (sa > 0).all(axis=1) | (sa < 0).all(axis=1) | (sb > 0).all(axis=1) | (sb < 0).all(axis=1)
-    meet = flat & ~apart
-    test = ~flat & ~apart
-    if test.any():
-        t = np.flatnonzero(test)
-        meet[t] = _edges_meet(V[t], W[t], sa[t], nb[t]) | _edges_meet(W[t], V[t], sb[t], na[t])
-    return meet
-
-
-def _edges_meet(V, W, s, n):
-    """Whether any edge of triangles V meets triangles W (plane normal n; s: V's corners'
-    signed heights over W's plane, times |n|)."""
-    hit = np.zeros(V.shape[0], dtype=bool)
-    size = np.concatenate([V, W], axis=1)
-    size = (size.max(axis=1) - size.min(axis=1)).max(axis=1)
-    slack = np.sqrt(np.einsum("kj,kj->k", n, n)) * size * size
-    for i in range(3):
-        s0, s1 = s[:, i], s[:, (i + 1) % 3]
-        cross = (s0 * s1 <= 0) & (s0 != s1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.where(cross, s0 / (s0 - s1), 0.0)
-        X = V[:, i] + u[:, None] * (V[:, (i + 1) % 3] - V[:, i])
-        inside = cross.copy()
-        for e in range(3):  # on or inside each edge, with slack for X's rounding
-            A, B = W[:, e], W[:, (e + 1) % 3]
-            inside &= np.einsum("kj,kj->k", np.cross(B - A, X - A), n) >= -1e-9 * slack
-        hit |= inside
-    return hit

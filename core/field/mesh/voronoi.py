@@ -80,7 +80,7 @@ class Regions:
 
     In index units (x, y, z: voxel centres at integers). ``planes`` (n, K, 4) are unit
     normals a and offsets b of a . p <= b; ``centre``/``axis`` give a ball (axis 0) or an
-    infinite cylinder (unit axis) of radius ``radius``, or None for no round bound. The
+    infinite cylinder (unit axis) of radius ``radius`` (one, or one a region), or None for no round bound. The
     feature is the plane ``normal`` . p = ``offset`` (faces), else the line or point of
     ``centre``/``axis``. Within ``TOL`` outside the first ``strict`` planes the feature can
     be nearer than the triangle (everywhere else in the region the two distances agree).
@@ -89,18 +89,20 @@ class Regions:
     """
 
     def __init__(self, tri, lo, hi, planes, code, centre=None, axis=None, radius=0.0,
-                 normal=None, offset=None, strict=0):
+                 normal=None, offset=None, strict=0, feature=True):
         self.tri, self.lo, self.hi, self.planes, self.code = tri, lo, hi, planes, code
         self.centre, self.axis, self.radius = centre, axis, radius
         self.normal, self.offset, self.strict = normal, offset, strict
+        self.feature = feature  # False: only the voxels are wanted, not their distances
 
     def __len__(self):
         return self.tri.size
 
 
-def face_regions(tri, P, R):
-    """Prisms over the non-degenerate triangles. ``P`` (m, 3, 3) index-space vertices."""
-    t = np.flatnonzero(~tri.flat)
+def face_regions(tri, P, R, keep=None):
+    """Prisms over the non-degenerate triangles (of ``keep``, if given). ``P`` (m, 3, 3)
+    index-space vertices."""
+    t = np.flatnonzero(~tri.flat & (True if keep is None else keep))
     n, _ = unit(tri.n[t])
     m, _ = unit(tri.m[t])  # (T, 3, 3) inward in-plane edge normals
     V = P[t]
@@ -113,26 +115,35 @@ def face_regions(tri, P, R):
                    normal=n, offset=np.einsum("tj,tj->t", n, V[:, 0]), strict=3)
 
 
-def edge_regions(tri, f, P, R):
-    """Wedges around the edges: two adjacent non-degenerate triangles bound each."""
+def edge_regions(tri, f, P, R, keep=None):
+    """Wedges around the edges (those whose first triangle is in ``keep``, if given): two
+    adjacent non-degenerate triangles bound each."""
     m = len(tri)
     i0 = np.repeat(np.arange(3)[None], m, 0).ravel()
     t = np.repeat(np.arange(m), 3)
     a, b = f[t, i0], f[t, (i0 + 1) % 3]
+    if keep is not None:  # only edges with both ends on kept faces can be a kept face's
+        on = np.zeros(int(f.max()) + 1, dtype=bool)
+        on[f[keep]] = True
+        rows = np.flatnonzero(on[a] & on[b])
+        i0, t, a, b = i0[rows], t[rows], a[rows], b[rows]
     key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
     order = np.lexsort((tri.flat[t], key))  # per edge, non-degenerate triangles first
     key, t, i0 = key[order], t[order], i0[order]
     first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     second = np.minimum(first + 1, key.size - 1)
     second = np.where(key[second] == key[first], second, first)  # a boundary edge has one
+    if keep is not None:
+        mine = keep[t[first]]
+        first, second = first[mine], second[mine]
     t1, e1 = t[first], i0[first]
     A, B = P[t1, e1], P[t1, (e1 + 1) % 3]
-    d, keep = unit(B - A, 1e-9)  # zero-length edges are their vertices'
+    d, long = unit(B - A, 1e-9)  # zero-length edges are their vertices'
     mm = np.zeros((first.size, 2, 3))
     for j, occ in enumerate((first, second)):
         ok = ~tri.flat[t[occ]] & ((j == 0) | (occ != first))
         mm[ok, j] = unit(tri.m[t[occ][ok], i0[occ][ok]])[0]
-    mm, d, A, B, t1, e1 = mm[keep], d[keep], A[keep], B[keep], t1[keep], e1[keep]
+    mm, d, A, B, t1, e1 = mm[long], d[long], A[long], B[long], t1[long], e1[long]
     G = np.concatenate([d[:, None], -d[:, None], mm], axis=1)
     lo, hi = cone_extent(G)
     ab = np.stack([A, B], axis=1)
@@ -143,12 +154,20 @@ def edge_regions(tri, f, P, R):
     return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, 1 + e1, A, d, R, strict=2)
 
 
-def vertex_regions(tri, f, P, R):
-    """Cones at the vertices, bounded by the edges of their non-degenerate triangles."""
+def vertex_regions(tri, f, P, R, keep=None):
+    """Cones at the vertices (those whose first triangle is in ``keep``, if given), bounded
+    by the edges of their non-degenerate triangles."""
     m = len(tri)
     t = np.repeat(np.arange(m), 3)
     i0 = np.tile(np.arange(3), m)
     vid = f[t, i0]
+    if keep is not None:  # only the kept faces' vertices, with every face around them
+        on = np.zeros(int(f.max()) + 1, dtype=bool)
+        on[f[keep]] = True
+        rows = np.flatnonzero(on[vid])
+        t, i0, vid = t[rows], i0[rows], vid[rows]
+    if not vid.size:
+        return []
     # One triangle per vertex, and the vertex's index-space position.
     vids, at = np.unique(vid, return_index=True)
     owner, corner, pos = t[at], i0[at], P[t[at], i0[at]]
@@ -166,7 +185,9 @@ def vertex_regions(tri, f, P, R):
     start = np.r_[0, np.cumsum(deg)[:-1]]
     rank = np.arange(slot.size) - start[slot]
     for w in np.unique(width):
-        sel = np.flatnonzero(width == w)
+        sel = np.flatnonzero((width == w) & (True if keep is None else keep[owner]))
+        if not sel.size:
+            continue
         G = np.zeros((sel.size, int(w), 3))
         where = np.full(vids.size, -1)
         where[sel] = np.arange(sel.size)
@@ -260,7 +281,8 @@ def _scan_lines(reg, rows, ilo, ihi, ax, u, v, strides):
         dw = np.einsum("ij,ij->i", d, w)
         A = 1.0 - d[:, ax] ** 2
         B = w[:, ax] - dw * d[:, ax]
-        C = np.einsum("ij,ij->i", w, w) - dw * dw - (reg.radius + TOL) ** 2
+        radius = reg.radius[r] if np.ndim(reg.radius) else reg.radius
+        C = np.einsum("ij,ij->i", w, w) - dw * dw - (radius + TOL) ** 2
         line = A > 1e-12
         with np.errstate(divide="ignore", invalid="ignore"):
             root = np.sqrt(np.maximum(B * B - A * C, 0.0))
@@ -274,6 +296,8 @@ def _scan_lines(reg, rows, ilo, ihi, ax, u, v, strides):
     step = np.arange(rep2.size) - np.repeat(np.cumsum(n) - n, n)
     s = i0[rep2] + step  # the voxel's coordinate along ax
     flat = (cu * strides[u] + cv * strides[v])[rep2] + s.astype(np.int64) * strides[ax]
+    if not reg.feature:
+        return r[rep2], flat, None, None
     if reg.normal is not None:  # the plane: a linear distance along the line
         nrm = reg.normal[r]
         slope = nrm[:, ax]

@@ -178,43 +178,22 @@ class WindingTree:
         return acc + np.bincount(pt, weights=om, minlength=k)
 
 
-# Faces: above this many, the sign's winding numbers use the tree; below, the exact sum is
-# cheaper (its cost per point grows with the faces, the tree's barely).
-_CLUSTER_ABOVE = 600
-
-
-def _centroid_winding(tri):
-    """Winding number at each triangle's centroid, from all the other triangles. Interior
-    points, not vertices: at a vertex even a closed mesh gives the corner's solid-angle
-    fraction, not 1/2; anywhere inside a face a clean closed surface gives 1/2 exactly."""
-    # Clustered (fast) winding numbers above _CLUSTER_ABOVE faces: these values only meet
-    # thresholds (|w| > 1/2 for the side, 0.1 off k + 1/2 for a rim), and the dipole far
-    # field stays well within those margins of the exact sum on real meshes (tested
-    # against the exact sum; docs/distance-fields.md gives the figures).
-    return winding_number(tri, tri.centroid, exclude=np.arange(len(tri)), exact_below=_CLUSTER_ABOVE)
-
-
 _CANDIDATES = 1 << 21  # triangle-line pairs per chunk of the crossing scan
 
 
-def lattice_winding(corners, shape, zyx):
-    """Winding numbers of a closed surface (each directed edge matched by its reverse,
-    ``core.field.mesh.closed_faces``) at lattice points, exactly, by counting crossings.
+def crossings(corners, shape):
+    """Where the lattice's x-lines cross triangles: (line, x, orientation) per crossing.
 
     ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z) of a grid of
-    ``shape`` (nz, ny, nx); ``zyx`` (k, 3): integer lattice points. Off a closed surface
-    the winding number is whole, and along the x-line through a point it changes by the
-    orientation of each triangle crossed, so it is minus the sum of those orientations
-    left of the point (a line's crossings sum to 0). The point-in-triangle test works on
+    ``shape`` (nz, ny, nx); ``line`` is z * ny + y. The point-in-triangle test works on
     the lines' (y, z) with edge functions evaluated from each edge's lexicographically
     first end, so the two triangles of an edge see exactly opposite values, and a value of
     exactly 0 counts as the edge's positive side: the line moved an infinitesimal step in a
     direction off every edge (mostly +z, a little -y). So a line through an edge or a
     vertex crosses a closed surface as often as a line beside it, and a triangle whose
-    projection is a segment is crossed by none. A point exactly on the surface may go
-    either way."""
+    projection is a segment is crossed by none. ``orientation`` (+-1) is the winding
+    number's step across the crossing, going +x."""
     corners = np.asarray(corners, dtype=np.float64)
-    zyx = np.asarray(zyx, dtype=np.int64).reshape(-1, 3)
     nz, ny = int(shape[0]), int(shape[1])
     Y, Z = corners[..., 1], corners[..., 2]
     y0 = np.maximum(np.ceil(Y.min(axis=1)), 0).astype(np.int64)
@@ -223,18 +202,21 @@ def lattice_winding(corners, shape, zyx):
     z1 = np.minimum(np.floor(Z.max(axis=1)), nz - 1).astype(np.int64)
     wy, wz = np.maximum(y1 - y0 + 1, 0), np.maximum(z1 - z0 + 1, 0)
     count = wy * wz
+    hit = np.flatnonzero(count)  # most triangles of a fine mesh lie between lines
+    count, y0, z0, wy = count[hit], y0[hit], z0[hit], wy[hit]
     lines, xs, signs = [], [], []
     ends = np.cumsum(count)
     start = 0
-    while start < len(corners):  # chunks of whole triangles, about _CANDIDATES pairs each
+    while start < hit.size:  # chunks of whole triangles, about _CANDIDATES pairs each
         stop = max(int(np.searchsorted(ends, (ends[start - 1] if start else 0) + _CANDIDATES, "right")), start + 1)
-        t = np.repeat(np.arange(start, stop), count[start:stop])
-        local = np.arange(t.size) - np.repeat(np.cumsum(count[start:stop]) - count[start:stop], count[start:stop])
-        y = (y0[t] + local % np.maximum(wy[t], 1)).astype(np.float64)
-        z = (z0[t] + local // np.maximum(wy[t], 1)).astype(np.float64)
+        k = np.repeat(np.arange(start, stop), count[start:stop])
+        local = np.arange(k.size) - np.repeat(np.cumsum(count[start:stop]) - count[start:stop], count[start:stop])
+        y = (y0[k] + local % wy[k]).astype(np.float64)
+        z = (z0[k] + local // wy[k]).astype(np.float64)
+        c = corners[hit[k]]
         side, weight = [], []
         for i in range(3):
-            P, Q = corners[t, i, 1:], corners[t, (i + 1) % 3, 1:]
+            P, Q = c[:, i, 1:], c[:, (i + 1) % 3, 1:]
             swap = (P[:, 0] > Q[:, 0]) | ((P[:, 0] == Q[:, 0]) & (P[:, 1] > Q[:, 1]))
             A, B = np.where(swap[:, None], Q, P), np.where(swap[:, None], P, Q)
             E = (B[:, 0] - A[:, 0]) * (z - A[:, 1]) - (B[:, 1] - A[:, 1]) * (y - A[:, 0])
@@ -244,21 +226,30 @@ def lattice_winding(corners, shape, zyx):
         inside = (side[0] == side[1]) & (side[1] == side[2])
         total = weight[0] + weight[1] + weight[2]
         inside &= total != 0
-        X = corners[t, :, 0]
-        xc = (X[:, 2] * weight[0] + X[:, 0] * weight[1] + X[:, 1] * weight[2])[inside] / total[inside]
+        X = c[:, :, 0]
+        xs.append((X[:, 2] * weight[0] + X[:, 0] * weight[1] + X[:, 1] * weight[2])[inside] / total[inside])
         lines.append((z[inside] * ny + y[inside]).astype(np.int64))
-        xs.append(xc)
         signs.append(-side[0][inside])
         start = stop
-    line, xc, sign = (np.concatenate(a) if a else np.zeros(0) for a in (lines, xs, signs))
-    if not xc.size:
-        return np.zeros(len(zyx))
-    lo = min(float(xc.min()), float(zyx[:, 2].min())) - 1.0
-    span = max(float(xc.max()), float(zyx[:, 2].max())) - lo + 2.0
-    key = line * span + (xc - lo)
-    order = np.argsort(key, kind="stable")
-    key, csum = key[order], np.concatenate([[0.0], np.cumsum(sign[order])])
-    qline = zyx[:, 0] * ny + zyx[:, 1]
-    left = np.searchsorted(key, qline * span + (zyx[:, 2] - lo), "left")
-    first = np.searchsorted(key, qline * span, "left")
-    return csum[left] - csum[first]
+    if not xs:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+    return np.concatenate(lines), np.concatenate(xs), np.concatenate(signs)
+
+
+def lattice_winding_grid(corners, shape):
+    """Winding numbers of a closed surface (each directed edge matched by its reverse) at
+    every lattice point of ``shape`` (nz, ny, nx), exactly, as an int32 array, by counting
+    crossings. ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z).
+
+    Off a closed surface the winding number is whole, and along an x-line it steps by the
+    orientation of each triangle crossed (``crossings``), so at a point it is the sum of the
+    orientations left of it (a line's crossings sum to 0): each crossing is entered at the
+    first point right of it and summed along x. A point exactly on the surface may go
+    either way."""
+    nz, ny, nx = (int(s) for s in shape)
+    line, xc, sign = crossings(corners, shape)
+    acc = np.zeros(nz * ny * (nx + 1), dtype=np.int32)
+    first = np.clip(np.floor(xc).astype(np.int64) + 1, 0, nx)  # x > xc strictly, as the points' rule
+    np.add.at(acc, line * (nx + 1) + first, sign.astype(np.int32))
+    acc = acc.reshape(nz, ny, nx + 1)
+    return np.cumsum(acc[..., :nx], axis=2, dtype=np.int32)

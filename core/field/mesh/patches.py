@@ -1,0 +1,190 @@
+"""Where faces are smaller than voxels: patches of faces, and the voxels each can be nearest to.
+
+A sculpt of a million faces on a grid of a hundred voxels has dozens of faces per voxel of
+surface; listing the Voronoi region of every face, edge and vertex (``voronoi``) then costs
+far more than the voxels it finds. Instead the faces are grouped into patches (the faces
+whose centroids share a cell of about a voxel), and a voxel takes the exact distance to
+the faces of each patch whose region holds it that can hold its nearest point:
+
+* If the nearest point q of the mesh to p lies in a face, an edge or a vertex of a
+  manifold part of the surface (every edge at q has two faces, oppositely oriented, and
+  none of them is degenerate), then p - q lies in q's normal cone: +-cone(n_t) over the
+  faces t meeting q (Ericson's regions: a face's normal, an edge's wedge between its two
+  faces' normals, a vertex's cone, which a fan of faces bounds by theirs).
+* So if every face meeting the patch's vertices has its normal within theta of +-n (the
+  patch's mean normal), every voxel within ``band`` of the mesh whose nearest point lies
+  in the patch lies in the cylinder of axis n through the patch's centre, radius rho +
+  band sin(theta) (rho: the patch's extent across n) and half-height tau + band (tau: its
+  extent along n). Such cylinders are scan-converted as ``voronoi`` does its regions.
+* theta comes from each vertex's own cone (its faces' mean normal a_u and their largest
+  angle beta_u from it): angle(n_t, n) <= angle(a_u, n) + beta_u.
+* Across n, p then lies within (|height of p over the patch's centre| + tau) tan(theta) of
+  its nearest point, so of that face's box in the patch's frame: a cheap test, per slot of a
+  row of faces, leaves a handful of exact distances per voxel.
+
+Faces that are large, degenerate, or touch a rim, a non-manifold edge or a flipped
+neighbour, and patches that bend by more than ``MAX_BEND``, stay with ``voronoi``'s exact
+regions per feature; the two sets of candidates together cover the band.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .triangles import unit
+from .voronoi import Regions
+
+MAX_EDGE = 1.0  # voxels: a face with a longer edge keeps its own regions
+FACES_PER_PATCH = 12  # about, where the faces allow: the cell's side follows from their area
+SLOTS = 16  # faces a row: a larger patch takes several rows
+MIN_CELL, MAX_CELL = 0.25, 2.0  # voxels
+MAX_BEND = np.radians(50.0)
+
+
+def soft_faces(tri, fw, forward, backward, inverse, h):
+    """Faces that can go into patches: small, not degenerate, every corner a manifold vertex
+    (every edge at it with one face each way, none of its faces degenerate)."""
+    nv = int(fw.max()) + 1
+    bad_edge = (forward != 1) | (backward != 1)
+    irregular = np.zeros(nv, dtype=bool)
+    corner_edge_bad = bad_edge[inverse]  # (m, 3): edge i of each face
+    irregular[fw[corner_edge_bad]] = True  # edge i starts at corner i ...
+    irregular[np.roll(fw, -1, axis=1)[corner_edge_bad]] = True  # ... and ends at corner i + 1
+    irregular[fw[tri.flat]] = True
+    small = np.sqrt(tri.ee.max(axis=1)) <= MAX_EDGE * h
+    return small & ~tri.flat & ~irregular[fw].any(axis=1)
+
+
+class Patches:
+    """Patches as rows of at most ``SLOTS`` faces, each row with its patch's cylinder.
+
+    ``regions``: the rows' cylinders (``Regions``, ``tri`` the row); per row its frame
+    (``centre``, unit ``u``, ``v``, ``n``: n the patch's axis), ``tau`` (the patch's extent
+    along n) and ``tan`` (tan theta); ``faces`` (rows, SLOTS), -1 in empty slots, and
+    ``boxes`` (rows, SLOTS, 4): each face's box across n in the frame (u0, u1, v0, v1),
+    empty slots (inf, -inf, inf, -inf). All in index units (voxels)."""
+
+    def __init__(self, regions, centre, u, v, n, tau, tan, faces, boxes):
+        self.regions, self.centre, self.u, self.v, self.n = regions, centre, u, v, n
+        self.tau, self.tan, self.faces, self.boxes = tau, tan, faces, boxes
+
+    def candidates(self, rows, x):
+        """The faces that can hold the nearest point of the mesh to points ``x`` (k, 3),
+        index units, each in the cylinder of row ``rows`` (k,): (which point, face).
+
+        The nearest point q of a face of the patch satisfies p - q = l d with d within
+        theta of +-n, so across n p lies within (|height of p| + tau) tan theta of q, and of
+        the face's box."""
+        d = x - self.centre[rows]
+        pu = np.einsum("ij,ij->i", d, self.u[rows])
+        pv = np.einsum("ij,ij->i", d, self.v[rows])
+        reach = (np.abs(np.einsum("ij,ij->i", d, self.n[rows])) + self.tau[rows]) * self.tan[rows] + 1e-6
+        b = self.boxes[rows]
+        ok = (b[..., 0] <= (pu + reach)[:, None]) & (b[..., 1] >= (pu - reach)[:, None]) & \
+             (b[..., 2] <= (pv + reach)[:, None]) & (b[..., 3] >= (pv - reach)[:, None])
+        i, k = np.nonzero(ok)
+        return i, self.faces[rows[i], k]
+
+
+def build(tri, fw, soft, P, R, h):
+    """Patches of the ``soft`` faces. ``P`` (m, 3, 3): the faces' corners in index units
+    (x, y, z); ``R``: the band in voxels; ``h``: the voxel's side.
+
+    Returns (``Patches`` or None, rejected): the soft faces of patches that bend too much
+    go back to ``voronoi``."""
+    ids = np.flatnonzero(soft)
+    if ids.size == 0:
+        return None, ids
+    mean_area = float(0.5 * np.sqrt(np.einsum("ij,ij->i", tri.n[ids], tri.n[ids])).mean()) / h ** 2  # voxels^2
+    cell = float(np.clip(np.sqrt(FACES_PER_PATCH * mean_area), MIN_CELL, MAX_CELL))
+    cen = (P[ids, 0] + P[ids, 1] + P[ids, 2]) / 3.0
+    key = np.floor(cen / cell).astype(np.int64)
+    key -= key.min(axis=0)
+    span = key.max(axis=0) + 1
+    flat_key = (key[:, 2] * span[1] + key[:, 1]) * span[0] + key[:, 0]
+    order = np.argsort(flat_key)  # a patch's faces in any order
+    faces = ids[order]
+    starts = np.flatnonzero(np.r_[True, flat_key[order][1:] != flat_key[order][:-1]])
+    count = np.diff(np.r_[starts, ids.size])
+    patch = np.repeat(np.arange(starts.size), count)
+    n_face = unit(tri.n)[0]
+    # The patch's axis: its faces' summed (area-weighted) normals.
+    axis, ok = unit(np.stack([np.bincount(patch, weights=tri.n[faces, k]) for k in range(3)], axis=1), 1e-300)
+    cen = cen[order]
+    centre = np.stack([np.bincount(patch, weights=cen[:, k]) for k in range(3)], axis=1) / count[:, None]
+    del cen
+    bend = _bend(tri, fw, n_face, faces, patch, axis)
+    keep = ok & (bend <= MAX_BEND)
+    # A frame across the axis: u from the world axis least along it.
+    least = np.eye(3)[np.argmin(np.abs(axis), axis=1)]
+    u = unit(np.cross(axis, least))[0]
+    v = np.cross(axis, u)
+    # Extent along and across the axis, and each face's box across it, a corner at a time.
+    tau = np.zeros(starts.size)
+    rho = np.zeros(starts.size)
+    box = np.empty((faces.size, 4))
+    box[:, 0::2], box[:, 1::2] = np.inf, -np.inf
+    for i in range(3):
+        pc = P[faces, i] - centre[patch]
+        along = np.einsum("fj,fj->f", pc, axis[patch])
+        np.maximum.at(tau, patch, np.abs(along))
+        np.maximum.at(rho, patch, np.sqrt(np.maximum(np.einsum("fj,fj->f", pc, pc) - along ** 2, 0.0)))
+        cu, cv = np.einsum("fj,fj->f", pc, u[patch]), np.einsum("fj,fj->f", pc, v[patch])
+        np.minimum(box[:, 0], cu, out=box[:, 0])
+        np.maximum(box[:, 1], cu, out=box[:, 1])
+        np.minimum(box[:, 2], cv, out=box[:, 2])
+        np.maximum(box[:, 3], cv, out=box[:, 3])
+    rejected = faces[~keep[patch]]
+    # Rows of at most SLOTS faces of a kept patch.
+    rank = np.arange(faces.size) - starts[patch]
+    mine = keep[patch]
+    if not mine.any():
+        return None, rejected
+    row_key = patch[mine] * (int(count.max()) // SLOTS + 1) + rank[mine] // SLOTS
+    row_start = np.flatnonzero(np.r_[True, row_key[1:] != row_key[:-1]])
+    row = np.repeat(np.arange(row_start.size), np.diff(np.r_[row_start, row_key.size]))
+    slot = rank[mine] % SLOTS
+    row_patch = patch[mine][row_start]
+    slots = np.full((row_start.size, SLOTS), -1, np.int64)
+    slots[row, slot] = faces[mine]
+    boxes = np.empty((row_start.size, SLOTS, 4))
+    boxes[..., 0::2], boxes[..., 1::2] = np.inf, -np.inf
+    boxes[row, slot] = box[mine]
+    del box
+    radius = rho + R * np.sin(bend) + 1e-6
+    half = tau + R + 1e-6
+    reach = half[:, None] * np.abs(axis) + radius[:, None] * np.sqrt(np.maximum(1.0 - axis * axis, 0.0))
+    ac = np.einsum("ij,ij->i", axis, centre)
+    planes = np.stack([np.concatenate([axis, (ac + half)[:, None]], axis=1),
+                       np.concatenate([-axis, (half - ac)[:, None]], axis=1)], axis=1)
+    q = row_patch
+    regions = Regions(np.arange(q.size), (centre - reach)[q], (centre + reach)[q], planes[q],
+                      np.zeros(q.size, np.int64), centre[q], axis[q], radius[q], feature=False)
+    out = Patches(regions, centre[q], u[q], v[q], axis[q], tau[q], np.tan(bend[q]), slots, boxes)
+    return out, rejected
+
+
+def _bend(tri, fw, n_face, faces, patch, axis):
+    """Per patch: an upper bound of the angle between its axis and +-the normal of any face
+    meeting one of its vertices (``theta`` in the module notes)."""
+    nv = int(fw.max()) + 1
+    a = np.zeros((nv, 3))
+    for i in range(3):  # a corner at a time: a million faces' (3m, 3) gathers would be 94 MB each
+        for k in range(3):
+            a[:, k] += np.bincount(fw[:, i], weights=n_face[:, k], minlength=nv)
+    a, _ = unit(a)
+    cos_beta = np.ones(nv)
+    for i in range(3):
+        np.minimum.at(cos_beta, fw[:, i], np.einsum("ij,ij->i", a[fw[:, i]], n_face))
+    cos_beta = np.clip(cos_beta, -1.0, 1.0)
+    sin_beta = np.sqrt(1.0 - cos_beta ** 2)
+    # angle(a_u, +-n) + beta_u, as its cosine (cos(x + y), no arccos a corner): the least per patch.
+    least = np.full(axis.shape[0], 2.0)
+    ax_f = axis[patch]
+    for i in range(3):  # the patches' vertices, a corner at a time
+        pv = fw[faces, i]
+        ca = np.minimum(np.abs(np.einsum("ij,ij->i", a[pv], ax_f)), 1.0)
+        cb = cos_beta[pv]
+        # past a half turn (cb <= -ca) the sum's cosine would rise again: count it as -1
+        c = np.where(cb <= -ca, -1.0, ca * cb - np.sqrt(1.0 - ca * ca) * sin_beta[pv])
+        np.minimum.at(least, patch, c)
+    return np.arccos(np.clip(least, -1.0, 1.0))

@@ -1,0 +1,164 @@
+"""Inside or outside at voxels: the generalized winding number, exactly, for any mesh.
+
+The generalized winding number w(p) of a mesh S (Jacobson et al., SIGGRAPH 2013) is the
+sum of its triangles' signed solid angles seen from p over 4 pi; inside is |w| > 1/2, so
+open meshes, soups and self-intersections get an answer and flipped faces the same one.
+Summing solid angles costs faces x voxels, and the fast (dipole) sums err by hundredths,
+so we close the mesh instead:
+
+* The boundary of S as a chain, dS, is the sum of its directed edges that no opposite
+  edge cancels (vertices taken by position, so a soup's shared corners count as shared).
+  It is a sum of cycles. Each connected piece of it gets a cap C_i: a fan of triangles
+  (c_i, a, b), one per boundary edge a -> b, from an apex c_i beside the piece. Then
+  dC = dS, so S - C is closed and its winding number k is a whole number off it.
+* w_S = k + w_C exactly, for any choice of caps (solid angles are additive over chains).
+* k is counted along the grid's x-lines (``core.field.mesh.winding.lattice_winding_grid``):
+  exact, with a tie rule that lets a line through an edge or a vertex cross a closed
+  surface as often as a line beside it, and costs little per face (a face smaller than
+  a voxel is met by no line or one).
+* w_C needs only the caps' few faces, and only where it can change the answer: a
+  triangle's solid angle from p is at most its area over the squared distance from p to
+  it, so where the caps' sum of area / (4 pi r^2) is under 1/2 - ``MARGIN`` (r from a block
+  of voxels to a cap's box), |w_C| < 1/2 and |w| > 1/2 exactly when k != 0.
+
+A closed mesh (boundary empty, however its parts overlap or cut each other) needs no cap at
+all: its sign is the crossing count alone.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .triangles import Triangles
+from .winding import lattice_winding_grid, winding_number, winding_on_lines
+
+MARGIN = 0.05  # of the 1/2 threshold, left to the caps' bound
+# Cap faces up to this many are summed exactly along the voxels' lattice lines; beyond,
+# by the dipole tree (Barill et al. 2018; a few hundredths off, far from the surface).
+LINES_BELOW = 1024
+# The apex's step off its boundary's mean, in the boundary's own size: generic, so no cap
+# face holds a lattice point (there the solid angle's branch would be a coin toss).
+_APEX_OFFSET = np.array([0.0123, 0.0321, 0.0217])
+
+
+def edges(fw):
+    """The mesh's undirected edges, from faces ``fw`` indexed by position (``weld``).
+
+    Returns (ends, forward, backward, inverse): per edge its two vertices (lo < hi), how
+    many faces run along it lo -> hi and hi -> lo, and each face corner's edge (corner i
+    starts edge i of its face), shaped as ``fw``."""
+    a, b = fw.ravel(), np.roll(fw, -1, axis=1).ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n = int(fw.max()) + 1
+    keys, inverse = np.unique(lo * n + hi, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    forward = np.bincount(inverse, weights=(a < b), minlength=keys.size).astype(np.int64)
+    backward = np.bincount(inverse, minlength=keys.size) - forward
+    return np.stack([keys // n, keys % n], axis=1), forward, backward, inverse.reshape(fw.shape)
+
+
+def boundary(ends, forward, backward):
+    """The boundary chain: directed edges (k, 2), each as often as it is left uncancelled."""
+    net = forward - backward
+    rows = np.repeat(np.arange(net.size), np.abs(net))
+    e = ends[rows]
+    return np.where((net[rows] > 0)[:, None], e, e[:, ::-1])
+
+
+def caps(v, chain):
+    """Cap triangles (k, 3, 3) closing a boundary chain (directed edges into ``v``), a fan
+    per connected piece from an apex beside the piece's mean, and the piece of each."""
+    if not chain.size:
+        return np.zeros((0, 3, 3)), np.zeros(0, np.int64)
+    ids, local = np.unique(chain, return_inverse=True)
+    local = local.reshape(chain.shape)
+    label = np.arange(ids.size)
+    while True:  # hook each edge's ends to the smaller label, then jump to roots
+        low = np.minimum(label[local[:, 0]], label[local[:, 1]])
+        new = label.copy()
+        np.minimum.at(new, label[local[:, 0]], low)
+        np.minimum.at(new, label[local[:, 1]], low)
+        while not np.array_equal(new[new], new):
+            new = new[new]
+        if np.array_equal(new, label):
+            break
+        label = new
+    piece = np.unique(label[local[:, 0]], return_inverse=True)[1].reshape(-1)
+    count = np.bincount(piece)
+    mean = np.stack([np.bincount(piece, weights=v[chain[:, 0], k]) for k in range(3)], axis=1) / count[:, None]
+    lo = np.full((count.size, 3), np.inf)
+    hi = np.full((count.size, 3), -np.inf)
+    np.minimum.at(lo, piece, v[chain[:, 0]])
+    np.maximum.at(hi, piece, v[chain[:, 0]])
+    size = np.maximum((hi - lo).max(axis=1), 1e-300)
+    apex = mean + size[:, None] * _APEX_OFFSET
+    return np.stack([apex[piece], v[chain[:, 0]], v[chain[:, 1]]], axis=1), piece
+
+
+def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
+    """Whether the voxels at flat indices ``flat`` of ``grid`` lie inside the mesh (vertices
+    ``v``, faces ``f``; ``fw`` the same faces indexed by position): |w| > 1/2, w the
+    generalized winding number, computed as the module notes say; ``edge_info``:
+    ``edges(fw)``, if already known. A voxel exactly on the surface may go either way.
+
+    A face that shares no edge (a soup's stray triangle) is its own cap: it leaves the
+    closed surface and adds its solid angle alone, not a fan of three."""
+    ends, forward, backward, inverse = edge_info if edge_info is not None else edges(fw)
+    lone = ((forward + backward)[inverse] == 1).all(axis=1)
+    if lone.any():
+        forward, backward = forward.copy(), backward.copy()
+        forward[inverse[lone]] = backward[inverse[lone]] = 0
+    at = np.zeros((int(fw.max()) + 1, 3))
+    at[fw] = v[f]  # the welded vertices' positions
+    fans, piece = caps(at, boundary(ends, forward, backward))
+    origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
+    closed = np.concatenate([v[f[~lone]], fans[:, ::-1]])  # the mesh less its lone faces, closed
+    cap = fans
+    if lone.any():
+        cap = np.concatenate([fans, v[f[lone]]])
+        piece = np.concatenate([piece, (int(piece.max()) + 1 if piece.size else 0) + np.arange(int(lone.sum()))])
+    closed -= origin
+    closed /= h  # in place: a million faces' corners are 72 MB
+    k = lattice_winding_grid(closed, grid.shape).ravel()[flat]
+    del closed
+    if progress is not None:
+        progress(0.5)
+    out = k != 0
+    if not cap.size:
+        return out
+    need = np.flatnonzero(_cap_bound(cap, piece, grid, flat) >= 0.5 - MARGIN)
+    if need.size:
+        ct = Triangles(cap.reshape(-1, 3), np.arange(3 * len(cap)).reshape(-1, 3))
+        q = grid.index_to_world(np.stack(np.unravel_index(flat[need], grid.shape), axis=1).astype(np.float64))
+        wc = winding_on_lines(ct, q) if len(ct) <= LINES_BELOW else winding_number(ct, q, exact_below=0)
+        out[need] = np.abs(k[need] + wc) > 0.5
+    return out
+
+
+def _cap_bound(cap, piece, grid, flat, block=4):
+    """An upper bound of |w_C| at the voxels ``flat`` of ``grid``: per piece, its area over
+    4 pi times the squared distance from the voxel's block (``block`` voxels a side) to the
+    piece's box. Blocks, not voxels: the bound costs blocks x pieces, and stays a bound."""
+    area = 0.5 * np.linalg.norm(np.cross(cap[:, 1] - cap[:, 0], cap[:, 2] - cap[:, 0]), axis=1)
+    n = int(piece.max()) + 1
+    A = np.bincount(piece, weights=area, minlength=n)
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    np.minimum.at(lo, piece, cap.min(axis=1))
+    np.maximum.at(hi, piece, cap.max(axis=1))
+    nb = -(-np.asarray(grid.shape) // block)
+    key = np.ravel_multi_index(tuple(np.stack(np.unravel_index(flat, grid.shape)) // block), nb)
+    present = np.zeros(int(np.prod(nb)), dtype=bool)
+    present[key] = True
+    rank = np.cumsum(present) - 1  # block key -> row, without a sort
+    which = rank[key]
+    blocks = np.stack(np.unravel_index(np.flatnonzero(present), nb), axis=1)
+    b_lo = grid.index_to_world(blocks * block)  # world (x, y, z) of the block's first voxel
+    b_hi = grid.index_to_world(blocks * block + block - 1)
+    out = np.zeros(len(blocks))
+    step = max(1, (1 << 16) // n)
+    for i in range(0, len(blocks), step):
+        gap = np.maximum(np.maximum(lo - b_hi[i:i + step, None], b_lo[i:i + step, None] - hi), 0.0)
+        r2 = np.einsum("kij,kij->ki", gap, gap)
+        with np.errstate(divide="ignore"):
+            out[i:i + step] = (A / (4 * np.pi * r2)).sum(axis=1)
+    return out[which]
