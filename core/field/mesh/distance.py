@@ -79,7 +79,7 @@ def _visit(tri, grid, band, scatter, fw, topo, tick=None, step=lambda x: None):
     R = band / h
     forward, backward, inverse = topo
     soft = patches.soft_faces(tri, fw, forward, backward, inverse, h)
-    pat, rejected = patches.build(tri, fw, soft, P, R, h)
+    pat, rejected = patches.build(tri, fw, soft, P, R, h, lambda x: step(0.04 + 0.02 * x))
     step(0.06)
     hard = ~soft
     hard[rejected] = True

@@ -85,9 +85,10 @@ class Patches:
         return i, self.faces[rows[i], k]
 
 
-def build(tri, fw, soft, P, R, h):
+def build(tri, fw, soft, P, R, h, step=lambda x: None):
     """Patches of the ``soft`` faces. ``P`` (m, 3, 3): the faces' corners in index units
-    (x, y, z); ``R``: the band in voxels; ``h``: the voxel's side.
+    (x, y, z); ``R``: the band in voxels; ``h``: the voxel's side; ``step(fraction)`` is
+    called between its stages (a million faces take seconds here; Esc must not wait).
 
     Returns (``Patches`` or None, rejected): the soft faces of patches that bend too much
     go back to ``voronoi``."""
@@ -112,8 +113,10 @@ def build(tri, fw, soft, P, R, h):
     cen = cen[order]
     centre = np.stack([np.bincount(patch, weights=cen[:, k]) for k in range(3)], axis=1) / count[:, None]
     del cen
+    step(1 / 3)
     bend = _bend(tri, fw, n_face, faces, patch, axis)
     keep = ok & (bend <= MAX_BEND)
+    step(2 / 3)
     # A frame across the axis: u from the world axis least along it.
     least = np.eye(3)[np.argmin(np.abs(axis), axis=1)]
     u = unit(np.cross(axis, least))[0]
