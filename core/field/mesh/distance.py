@@ -6,12 +6,12 @@ distance to the triangles themselves, only where the hypertexture can reach:
 * **Band.** Every voxel within ``band`` of the surface gets its exact Euclidean distance
   to the nearest triangle, to the float32 rounding of its square (a unit in the last
   place of the float32 field). Two sources of candidates cover the band between them:
-  small faces on manifold surface go into patches of a dozen faces (``core.field.mesh.patches``),
-  and a voxel in a patch's cylinder takes the exact distance to each of its faces that can
-  hold its nearest point; every
-  other face, edge and vertex lists the voxels of its Voronoi region (``core.field.mesh.voronoi``:
-  prisms, wedges and cones scan-converted along lattice lines), each with its distance to
-  the feature's plane, line or point, which is the triangle's there. Work grows with the
+  small faces on manifold surface go into patches of a dozen faces
+  (``core.field.mesh.patches``), and a voxel in a patch's cylinder takes the exact
+  distance to each of its faces that can hold its nearest point; every other face, edge
+  and vertex lists the voxels of its Voronoi region (``core.field.mesh.voronoi``: prisms,
+  wedges and cones scan-converted along lattice lines), each with its distance to the
+  feature's plane, line or point, which is the triangle's there. Work grows with the
   band's volume and the faces, not with that volume times the faces around each voxel.
 * **Sign.** Inside is where the generalized winding number w (Jacobson et al., "Robust
   inside-outside segmentation using generalized winding numbers", SIGGRAPH 2013) has
@@ -34,7 +34,7 @@ from . import patches, sign, voronoi
 from ..distance.exact import edt
 from ..grid import Grid
 from ..parallel import map_chunks
-from .topology import propagate_sign, snap, weld  # noqa: F401 (snap: re-exported)
+from .topology import propagate_sign, snap, weld
 from .triangles import Triangles, _pair_d2, check_mesh
 
 
@@ -59,7 +59,7 @@ def _voxel_points(grid, flat):
     return grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
 
 
-_ROWS = 1 << 11  # voxel-row pairs per step of a patch job: its (pairs, slots, 4) boxes stay in cache
+_ROWS = 1 << 12  # voxel-row pairs per step of a patch job: its (pairs, slots, 4) boxes stay in cache
 
 
 def _visit(tri, grid, band, scatter, fw, topo, tick=None, step=lambda x: None):
@@ -68,10 +68,10 @@ def _visit(tri, grid, band, scatter, fw, topo, tick=None, step=lambda x: None):
 
     Small faces on manifold surface go into patches (``core.field.mesh.patches``): a voxel
     in a patch's cylinder takes the exact distance to each of its faces whose box across the
-    patch's axis it can see (``Patches.candidates``). The other faces'
-    features keep their own regions (``core.field.mesh.voronoi``): a voxel takes the
-    distance to the feature whose region holds it (exact there), or the triangle's own
-    in a region's margin. The nearest feature of every band voxel is in one or the other.
+    patch's axis it can see (``Patches.candidates``). The other faces' features keep their
+    own regions (``core.field.mesh.voronoi``): a voxel takes the distance to the feature
+    whose region holds it (exact there), or the triangle's own in a region's margin. The
+    nearest feature of every band voxel is in one or the other.
     """
     h = grid.spacing[0]
     origin = grid.origin[::-1]

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..parallel import map_chunks
 from .triangles import unit
 from .voronoi import Regions
 
@@ -38,6 +39,7 @@ FACES_PER_PATCH = 12  # about, where the faces allow: the cell's side follows fr
 SLOTS = 16  # faces a row: a larger patch takes several rows
 MIN_CELL, MAX_CELL = 0.25, 2.0  # voxels
 MAX_BEND = np.radians(50.0)
+_SLICE = 1 << 15  # faces a step of the per-face passes: their temporaries stay in cache
 
 
 def soft_faces(tri, fw, forward, backward, inverse, h):
@@ -66,6 +68,8 @@ class Patches:
     def __init__(self, regions, centre, u, v, n, tau, tan, faces, boxes):
         self.regions, self.centre, self.u, self.v, self.n = regions, centre, u, v, n
         self.tau, self.tan, self.faces, self.boxes = tau, tan, faces, boxes
+        self.row_box = np.stack([boxes[..., 0].min(axis=1), boxes[..., 1].max(axis=1),
+                                 boxes[..., 2].min(axis=1), boxes[..., 3].max(axis=1)], axis=1)
 
     def candidates(self, rows, x):
         """The faces that can hold the nearest point of the mesh to points ``x`` (k, 3),
@@ -78,11 +82,15 @@ class Patches:
         pu = np.einsum("ij,ij->i", d, self.u[rows])
         pv = np.einsum("ij,ij->i", d, self.v[rows])
         reach = (np.abs(np.einsum("ij,ij->i", d, self.n[rows])) + self.tau[rows]) * self.tan[rows] + 1e-6
+        rb = self.row_box[rows]  # the row's faces' boxes together: most pairs end here
+        go = np.flatnonzero((rb[:, 0] <= pu + reach) & (rb[:, 1] >= pu - reach) &
+                            (rb[:, 2] <= pv + reach) & (rb[:, 3] >= pv - reach))
+        rows, pu, pv, reach = rows[go], pu[go], pv[go], reach[go]
         b = self.boxes[rows]
         ok = (b[..., 0] <= (pu + reach)[:, None]) & (b[..., 1] >= (pu - reach)[:, None]) & \
              (b[..., 2] <= (pv + reach)[:, None]) & (b[..., 3] >= (pv - reach)[:, None])
         i, k = np.nonzero(ok)
-        return i, self.faces[rows[i], k]
+        return go[i], self.faces[rows[i], k]
 
 
 def build(tri, fw, soft, P, R, h, step=lambda x: None):
@@ -109,33 +117,46 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     patch = np.repeat(np.arange(starts.size), count)
     n_face = unit(tri.n)[0]
     # The patch's axis: its faces' summed (area-weighted) normals.
-    axis, ok = unit(np.stack([np.bincount(patch, weights=tri.n[faces, k]) for k in range(3)], axis=1), 1e-300)
-    cen = cen[order]
-    centre = np.stack([np.bincount(patch, weights=cen[:, k]) for k in range(3)], axis=1) / count[:, None]
+    # (faces are sorted by patch, so each patch's sums and extremes are reduceat's runs)
+    axis, ok = unit(np.add.reduceat(tri.n[faces], starts, axis=0), 1e-300)
+    centre = np.add.reduceat(cen[order], starts, axis=0) / count[:, None]
     del cen
     step(1 / 3)
-    bend = _bend(tri, fw, n_face, faces, patch, axis)
+    bend = _bend(tri, fw, n_face, faces, patch, starts, axis)
     keep = ok & (bend <= MAX_BEND)
     step(2 / 3)
     # A frame across the axis: u from the world axis least along it.
     least = np.eye(3)[np.argmin(np.abs(axis), axis=1)]
     u = unit(np.cross(axis, least))[0]
     v = np.cross(axis, u)
-    # Extent along and across the axis, and each face's box across it, a corner at a time.
-    tau = np.zeros(starts.size)
-    rho = np.zeros(starts.size)
+    # Extent along and across the axis, and each face's box across it: per face, in slices
+    # of faces on the worker threads (small enough for the cache), then per patch.
+    along_f, across_f = np.empty(faces.size), np.empty(faces.size)
     box = np.empty((faces.size, 4))
-    box[:, 0::2], box[:, 1::2] = np.inf, -np.inf
-    for i in range(3):
-        pc = P[faces, i] - centre[patch]
-        along = np.einsum("fj,fj->f", pc, axis[patch])
-        np.maximum.at(tau, patch, np.abs(along))
-        np.maximum.at(rho, patch, np.sqrt(np.maximum(np.einsum("fj,fj->f", pc, pc) - along ** 2, 0.0)))
-        cu, cv = np.einsum("fj,fj->f", pc, u[patch]), np.einsum("fj,fj->f", pc, v[patch])
-        np.minimum(box[:, 0], cu, out=box[:, 0])
-        np.maximum(box[:, 1], cu, out=box[:, 1])
-        np.minimum(box[:, 2], cv, out=box[:, 2])
-        np.maximum(box[:, 3], cv, out=box[:, 3])
+
+    def extents(lo):
+        sl = slice(lo, lo + _SLICE)
+        pa = patch[sl]
+        c, ax, fu, fv = centre[pa], axis[pa], u[pa], v[pa]
+        b = box[sl]
+        b[:, 0::2], b[:, 1::2] = np.inf, -np.inf
+        al, ac = np.zeros(pa.size), np.zeros(pa.size)
+        for i in range(3):
+            pc = P[faces[sl], i] - c
+            along = np.einsum("fj,fj->f", pc, ax)
+            np.maximum(al, np.abs(along), out=al)
+            np.maximum(ac, np.sqrt(np.maximum(np.einsum("fj,fj->f", pc, pc) - along ** 2, 0.0)), out=ac)
+            cu, cv = np.einsum("fj,fj->f", pc, fu), np.einsum("fj,fj->f", pc, fv)
+            np.minimum(b[:, 0], cu, out=b[:, 0])
+            np.maximum(b[:, 1], cu, out=b[:, 1])
+            np.minimum(b[:, 2], cv, out=b[:, 2])
+            np.maximum(b[:, 3], cv, out=b[:, 3])
+        along_f[sl], across_f[sl] = al, ac
+
+    map_chunks(extents, range(0, faces.size, _SLICE))
+    tau = np.maximum.reduceat(along_f, starts)
+    rho = np.maximum.reduceat(across_f, starts)
+    del along_f, across_f
     rejected = faces[~keep[patch]]
     # Rows of at most SLOTS faces of a kept patch.
     rank = np.arange(faces.size) - starts[patch]
@@ -166,7 +187,7 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     return out, rejected
 
 
-def _bend(tri, fw, n_face, faces, patch, axis):
+def _bend(tri, fw, n_face, faces, patch, starts, axis):
     """Per patch: an upper bound of the angle between its axis and +-the normal of any face
     meeting one of its vertices (``theta`` in the module notes)."""
     nv = int(fw.max()) + 1
@@ -180,14 +201,22 @@ def _bend(tri, fw, n_face, faces, patch, axis):
         np.minimum.at(cos_beta, fw[:, i], np.einsum("ij,ij->i", a[fw[:, i]], n_face))
     cos_beta = np.clip(cos_beta, -1.0, 1.0)
     sin_beta = np.sqrt(1.0 - cos_beta ** 2)
-    # angle(a_u, +-n) + beta_u, as its cosine (cos(x + y), no arccos a corner): the least per patch.
-    least = np.full(axis.shape[0], 2.0)
-    ax_f = axis[patch]
-    for i in range(3):  # the patches' vertices, a corner at a time
-        pv = fw[faces, i]
-        ca = np.minimum(np.abs(np.einsum("ij,ij->i", a[pv], ax_f)), 1.0)
-        cb = cos_beta[pv]
-        # past a half turn (cb <= -ca) the sum's cosine would rise again: count it as -1
-        c = np.where(cb <= -ca, -1.0, ca * cb - np.sqrt(1.0 - ca * ca) * sin_beta[pv])
-        np.minimum.at(least, patch, c)
+    # angle(a_u, +-n) + beta_u, as its cosine (cos(x + y), no arccos a corner): the least per
+    # face over its corners, in slices of faces on the worker threads, then per patch.
+    least_f = np.empty(faces.size)
+
+    def corners(lo):
+        sl = slice(lo, lo + _SLICE)
+        ax = axis[patch[sl]]
+        worst = np.full(ax.shape[0], 2.0)
+        for i in range(3):
+            pv = fw[faces[sl], i]
+            ca = np.minimum(np.abs(np.einsum("ij,ij->i", a[pv], ax)), 1.0)
+            cb = cos_beta[pv]
+            # past a half turn (cb <= -ca) the sum's cosine would rise again: count it as -1
+            np.minimum(worst, np.where(cb <= -ca, -1.0, ca * cb - np.sqrt(1.0 - ca * ca) * sin_beta[pv]), out=worst)
+        least_f[sl] = worst
+
+    map_chunks(corners, range(0, faces.size, _SLICE))
+    least = np.minimum.reduceat(least_f, starts)
     return np.arccos(np.clip(least, -1.0, 1.0))

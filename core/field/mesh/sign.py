@@ -32,6 +32,10 @@ from .triangles import Triangles
 from .winding import lattice_winding_grid, winding_number, winding_on_lines
 
 MARGIN = 0.05  # of the 1/2 threshold, left to the caps' bound
+NEAR = 0.02  # a cap piece whose bound at a voxel is under this is summed only if need be
+# Up to this many pieces (a scan's holes) each is summed only where it can matter; more (a
+# soup's strays, each its own) are summed at once: near one another, the bookkeeping costs more.
+APART_UP_TO = 16
 # Cap faces up to this many are summed exactly along the voxels' lattice lines; beyond,
 # by the dipole tree (Barill et al. 2018; a few hundredths off, far from the surface).
 LINES_BELOW = 1024
@@ -125,19 +129,49 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     out = k != 0
     if not cap.size:
         return out
-    need = np.flatnonzero(_cap_bound(cap, piece, grid, flat) >= 0.5 - MARGIN)
-    if need.size:
-        ct = Triangles(cap.reshape(-1, 3), np.arange(3 * len(cap)).reshape(-1, 3))
-        q = grid.index_to_world(np.stack(np.unravel_index(flat[need], grid.shape), axis=1).astype(np.float64))
-        wc = winding_on_lines(ct, q) if len(ct) <= LINES_BELOW else winding_number(ct, q, exact_below=0)
-        out[need] = np.abs(k[need] + wc) > 0.5
+    bound, which = _cap_bound(cap, piece, grid, flat)
+    need = np.flatnonzero(bound.sum(axis=1)[which] >= 0.5 - MARGIN)
+    if not need.size:
+        return out
+    q = grid.index_to_world(np.stack(np.unravel_index(flat[need], grid.shape), axis=1).astype(np.float64))
+    kn = k[need]
+    if bound.shape[1] > APART_UP_TO:
+        out[need] = np.abs(kn + _solid(cap, q)) > 0.5
+        return out
+    # Each piece summed where its own bound is over NEAR; the rest only bounded, and summed
+    # too where that bound leaves the answer open.
+    w = np.zeros(need.size)
+    rest = np.zeros(need.size)
+    far = []
+    for j in range(bound.shape[1]):
+        bj = bound[which[need], j]
+        near = bj >= NEAR
+        w[near] += _solid(cap[piece == j], q[near])
+        rest[~near] += bj[~near]
+        far.append(~near)
+    open_ = np.abs(np.abs(kn + w) - 0.5) <= rest
+    for j, fj in enumerate(far):
+        sel = open_ & fj
+        if sel.any():
+            w[sel] += _solid(cap[piece == j], q[sel])
+    out[need] = np.abs(kn + w) > 0.5
     return out
 
 
+def _solid(tris, q):
+    """Winding number at points q (in lattice-line runs) of triangles (t, 3, 3): exact sums
+    along the lines up to LINES_BELOW faces, the dipole tree beyond."""
+    if not q.size:
+        return np.zeros(0)
+    t = Triangles(tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3))
+    return winding_on_lines(t, q) if len(t) <= LINES_BELOW else winding_number(t, q, exact_below=0)
+
+
 def _cap_bound(cap, piece, grid, flat, block=4):
-    """An upper bound of |w_C| at the voxels ``flat`` of ``grid``: per piece, its area over
-    4 pi times the squared distance from the voxel's block (``block`` voxels a side) to the
-    piece's box. Blocks, not voxels: the bound costs blocks x pieces, and stays a bound."""
+    """Upper bounds of each piece's |w| at the voxels ``flat`` of ``grid``: its area over 4 pi
+    times the squared distance from the voxel's block (``block`` voxels a side) to the
+    piece's box. Blocks, not voxels: the bound costs blocks x pieces, and stays a bound.
+    Returns (blocks, pieces) bounds and each voxel's block."""
     area = 0.5 * np.linalg.norm(np.cross(cap[:, 1] - cap[:, 0], cap[:, 2] - cap[:, 0]), axis=1)
     n = int(piece.max()) + 1
     A = np.bincount(piece, weights=area, minlength=n)
@@ -154,11 +188,12 @@ def _cap_bound(cap, piece, grid, flat, block=4):
     blocks = np.stack(np.unravel_index(np.flatnonzero(present), nb), axis=1)
     b_lo = grid.index_to_world(blocks * block)  # world (x, y, z) of the block's first voxel
     b_hi = grid.index_to_world(blocks * block + block - 1)
-    out = np.zeros(len(blocks))
+    out = np.zeros((len(blocks), n), dtype=np.float32)
     step = max(1, (1 << 16) // n)
     for i in range(0, len(blocks), step):
         gap = np.maximum(np.maximum(lo - b_hi[i:i + step, None], b_lo[i:i + step, None] - hi), 0.0)
         r2 = np.einsum("kij,kij->ki", gap, gap)
         with np.errstate(divide="ignore"):
-            out[i:i + step] = (A / (4 * np.pi * r2)).sum(axis=1)
-    return out[which]
+            # float32, rounded up: still a bound
+            out[i:i + step] = np.nextafter((A / (4 * np.pi * r2)).astype(np.float32), np.float32(np.inf))
+    return out, which

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..parallel import map_chunks
 from .winding import WindingTree
 
 
@@ -77,23 +78,34 @@ class Triangles:
     def __init__(self, v, f):
         # The corners once, (m, 3, 3); a, b and c are views of them, the edges formed when
         # asked (a million faces cost about 220 bytes each here, the most of a mesh field's
-        # memory).
-        self.verts = np.asarray(v, dtype=np.float64)[f]
-        a, b, c = self.verts[:, 0], self.verts[:, 1], self.verts[:, 2]
-        self.a, self.b, self.c = a, b, c
-        e = self.e
-        n = _cross(e[:, 0], -e[:, 2])
-        self.n = n
+        # memory). Filled in slices on the worker threads: each slice's NumPy work frees the GIL.
+        v = np.asarray(v, dtype=np.float64)
+        m = len(f)
+        self.verts = np.empty((m, 3, 3))
+        self.n, self.ee, self.inv_ee = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+        self.m = np.empty((m, 3, 3))
+        self.flat, self.inv_nn = np.empty(m, dtype=bool), np.empty(m)
+        step = max(1, -(-m // 8))
+        map_chunks(lambda lo: self._fill(v, f, slice(lo, lo + step)), range(0, m, step))
+        self.a, self.b, self.c = self.verts[:, 0], self.verts[:, 1], self.verts[:, 2]
+        self._tree = None
+
+    def _fill(self, v, f, rows):
+        V = self.verts[rows]
+        V[...] = v[f[rows]]
+        e = np.roll(V, -1, axis=1) - V
+        n = self.n[rows]
+        n[...] = _cross(e[:, 0], -e[:, 2])
         nn = np.einsum("ij,ij->i", n, n)
-        ee = np.einsum("ijk,ijk->ij", e, e)
+        ee = self.ee[rows]
+        ee[...] = np.einsum("ijk,ijk->ij", e, e)
         scale = np.maximum(ee.max(axis=1), 1e-300)
         # Zero-area (collinear or repeated vertices): no face region, only edges/points.
-        self.flat = nn <= 1e-24 * scale * scale
-        self.inv_nn = np.where(self.flat, 0.0, 1.0 / np.where(self.flat, 1.0, nn))
-        self.ee = ee
-        self.inv_ee = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
-        self.m = _cross(n[:, None, :], e)  # in-plane inward edge normals
-        self._tree = None
+        flat = nn <= 1e-24 * scale * scale
+        self.flat[rows] = flat
+        self.inv_nn[rows] = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, nn))
+        self.inv_ee[rows] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
+        self.m[rows] = _cross(n[:, None, :], e)  # in-plane inward edge normals
 
     @property
     def e(self):
