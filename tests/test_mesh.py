@@ -475,3 +475,17 @@ def test_faces_smaller_than_voxels_are_exact_and_signed_on_every_band_voxel(clos
     assert np.array_equal((d[band] < 0)[clear], (np.abs(w) > 0.5)[clear])
     if not closed:
         assert ((np.abs(w) > 0.5) & (np.abs(w) < 0.9)).any()  # the holes' caps mattered
+
+
+def test_a_soup_of_thousands_of_loose_faces_is_signed_by_its_winding_number():
+    """Every face its own vertices, jittered so that none weld: 1280 loose faces, each its
+    own cap (more pieces than the bounds serve), against the exact winding number."""
+    v, f = icosphere(3, 1.0)
+    rng = np.random.default_rng(0)
+    vs = (v[f] + rng.uniform(-1e-7, 1e-7, (len(f), 3, 3))).reshape(-1, 3)
+    fs = np.arange(len(vs)).reshape(-1, 3)
+    g = mesh_distance_field(vs, fs, 0.08, 0.24)
+    p, d = world_points(g), g.values.ravel()
+    s = rng.choice(np.flatnonzero(np.abs(d) > 0.04), 3000, replace=False)
+    w = winding_number(Triangles(vs, fs), p[s], exact_below=10**9)
+    assert np.array_equal(d[s] < 0, np.abs(w) > 0.5)

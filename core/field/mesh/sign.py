@@ -36,6 +36,8 @@ NEAR = 0.02  # a cap piece whose bound at a voxel is under this is summed only i
 # Up to this many pieces (a scan's holes) each is summed only where it can matter; more (a
 # soup's strays, each its own) are summed at once: near one another, the bookkeeping costs more.
 APART_UP_TO = 16
+# Beyond this many pieces the bounds (blocks x pieces) would cost more than the sums they spare.
+BOUNDED_UP_TO = 1024
 # Cap faces up to this many are summed exactly along the voxels' lattice lines; beyond,
 # by the dipole tree (Barill et al. 2018; a few hundredths off, far from the surface).
 LINES_BELOW = 1024
@@ -129,6 +131,9 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     out = k != 0
     if not cap.size:
         return out
+    if int(piece.max()) + 1 > BOUNDED_UP_TO:  # a soup of thousands of loose faces: the tree at every voxel
+        q = grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
+        return np.abs(k + _solid(cap, q)) > 0.5
     bound, which = _cap_bound(cap, piece, grid, flat)
     need = np.flatnonzero(bound.sum(axis=1)[which] >= 0.5 - MARGIN)
     if not need.size:
