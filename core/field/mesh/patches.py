@@ -182,7 +182,7 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
                        np.concatenate([-axis, (half - ac)[:, None]], axis=1)], axis=1)
     q = row_patch
     regions = Regions(np.arange(q.size), (centre - reach)[q], (centre + reach)[q], planes[q],
-                      np.zeros(q.size, np.int64), centre[q], axis[q], radius[q], feature=False)
+                      centre[q], axis[q], radius[q], feature=False)
     out = Patches(regions, centre[q], u[q], v[q], axis[q], tau[q], np.tan(bend[q]), slots, boxes)
     return out, rejected
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .triangles import unit
 
 
 def weld(v, f):

@@ -80,17 +80,16 @@ class Regions:
 
     In index units (x, y, z: voxel centres at integers). ``planes`` (n, K, 4) are unit
     normals a and offsets b of a . p <= b; ``centre``/``axis`` give a ball (axis 0) or an
-    infinite cylinder (unit axis) of radius ``radius`` (one, or one a region), or None for no round bound. The
-    feature is the plane ``normal`` . p = ``offset`` (faces), else the line or point of
-    ``centre``/``axis``. Within ``TOL`` outside the first ``strict`` planes the feature can
-    be nearer than the triangle (everywhere else in the region the two distances agree).
-    ``code`` names the feature within its triangle as ``core.field.mesh.triangles._closest`` does:
-    0 the face, 1 + i edge i (corner i to i + 1), 4 + i corner i.
+    infinite cylinder (unit axis) of radius ``radius`` (one, or one a region), or None for
+    no round bound. The feature is the plane ``normal`` . p = ``offset`` (faces), else the
+    line or point of ``centre``/``axis``. Within ``TOL`` outside the first ``strict`` planes
+    the feature can be nearer than the triangle (everywhere else in the region the two
+    distances agree).
     """
 
-    def __init__(self, tri, lo, hi, planes, code, centre=None, axis=None, radius=0.0,
+    def __init__(self, tri, lo, hi, planes, centre=None, axis=None, radius=0.0,
                  normal=None, offset=None, strict=0, feature=True):
-        self.tri, self.lo, self.hi, self.planes, self.code = tri, lo, hi, planes, code
+        self.tri, self.lo, self.hi, self.planes = tri, lo, hi, planes
         self.centre, self.axis, self.radius = centre, axis, radius
         self.normal, self.offset, self.strict = normal, offset, strict
         self.feature = feature  # False: only the voxels are wanted, not their distances
@@ -111,7 +110,7 @@ def face_regions(tri, P, R, keep=None):
     bottom = np.concatenate([-n, (R - np.einsum("tj,tj->t", n, V[:, 0]))[:, None]], axis=1)
     planes = np.concatenate([side, top[:, None], bottom[:, None]], axis=1)
     ends = np.concatenate([V + R * n[:, None], V - R * n[:, None]], axis=1)
-    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes, np.zeros(t.size, np.int64),
+    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes,
                    normal=n, offset=np.einsum("tj,tj->t", n, V[:, 0]), strict=3)
 
 
@@ -143,7 +142,7 @@ def edge_regions(tri, f, P, R, keep=None):
     for j, occ in enumerate((first, second)):
         ok = ~tri.flat[t[occ]] & ((j == 0) | (occ != first))
         mm[ok, j] = unit(tri.m[t[occ][ok], i0[occ][ok]])[0]
-    mm, d, A, B, t1, e1 = mm[long], d[long], A[long], B[long], t1[long], e1[long]
+    mm, d, A, B, t1 = mm[long], d[long], A[long], B[long], t1[long]
     G = np.concatenate([d[:, None], -d[:, None], mm], axis=1)
     lo, hi = cone_extent(G)
     ab = np.stack([A, B], axis=1)
@@ -151,7 +150,7 @@ def edge_regions(tri, f, P, R, keep=None):
         np.concatenate([-d, -np.einsum("ij,ij->i", d, A)[:, None]], axis=1)[:, None],
         np.concatenate([d, np.einsum("ij,ij->i", d, B)[:, None]], axis=1)[:, None],
         np.concatenate([mm, np.einsum("ikj,ij->ik", mm, A)[..., None]], axis=2)], axis=1)
-    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, 1 + e1, A, d, R, strict=2)
+    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, A, d, R, strict=2)
 
 
 def vertex_regions(tri, f, P, R, keep=None):
@@ -170,7 +169,7 @@ def vertex_regions(tri, f, P, R, keep=None):
         return []
     # One triangle per vertex, and the vertex's index-space position.
     vids, at = np.unique(vid, return_index=True)
-    owner, corner, pos = t[at], i0[at], P[t[at], i0[at]]
+    owner, pos = t[at], P[t[at], i0[at]]
     # Constraints: (V, W) for each neighbour W through a non-degenerate triangle, once.
     good = ~tri.flat[t]
     src = np.concatenate([np.stack([vid, t, (i0 + j) % 3], axis=1)[good] for j in (1, 2)])
@@ -199,7 +198,7 @@ def vertex_regions(tri, f, P, R, keep=None):
             lo, hi = -np.ones((sel.size, 3)), np.ones((sel.size, 3))
         V = pos[sel]
         planes = np.concatenate([G, np.einsum("nkj,nj->nk", G, V)[..., None]], axis=2)
-        out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, 4 + corner[sel], V, np.zeros_like(V), R))
+        out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, V, np.zeros_like(V), R))
     return out
 
 
