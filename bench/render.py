@@ -2,9 +2,12 @@
 
     python bench/render.py [--quick] [--size N] [--picture docs/cthead.png] [--hd]
 
-For each scene: a reference render at a fine step (a quarter voxel, no skipping), then
-renders at coarser steps with and without empty-space skipping. Columns: step (voxels),
-skipping, time (march only; the distance field is built once per scene and timed apart),
+For each scene: a reference render at a fine step (a quarter voxel, no skipping) and a
+converged one (a sixteenth), then the texture's own settings (a lattice refined where it
+meets the medium: ``core.render.march``) and plain marches at coarser steps, with and
+without empty-space skipping. Columns: step / stride (voxels), skipping, jitter, time
+(march only; the distance field is built once per scene and timed apart), the time over a
+plain one-voxel march's,
 adaptive pixels (``march.adaptive``), pixels marched (share), samples evaluated, samples
 skipped, RMSE and max error of RGBA against the reference, and the images' max difference
 between skip and no-skip at the same step (should be ~0). ``--hd`` adds fire and fur on the
@@ -46,38 +49,80 @@ def noise_rate():
     return out
 
 
-def run(name, scene, steps, skips=(False, True), adaptive=(), ref_step=0.25):
-    """Rows per step; with ``skips`` = (True,) only skipping (the reference too: skipping
-    leaves the image equal to the last bit, which the other rows check). Each
-    ``march.adaptive`` setting in ``adaptive`` adds a row per step (skipping on)."""
+def _label(step, stride):
+    return "own" if step is None else (f"{step:g}" if stride == step else f"{step:g} / {stride:g}")
+
+
+def run(name, scene, steps, skips=(False, True), adaptive=(), ref_step=0.25, truth_step=1 / 16, turns=3):
+    """Rows per (step, stride) in voxels (None: the texture's own, the default); with
+    ``skips`` = (True,) only skipping (the reference too: skipping leaves the image equal to
+    the last bit, which the other rows check). Each ``march.adaptive`` setting in ``adaptive``
+    adds a row per step (skipping on). Errors are against the plain march at ``ref_step``
+    and, where ``truth_step`` is given, against one at that step (converged: the quarter
+    voxel's own error shows there). The texture's own settings and a plain one-voxel step
+    are timed taking turns, best of ``turns``, with jitter off and on (the default)."""
     s = validate(scene)
     t = time.perf_counter()
     field = build_field(s)
     t_field = time.perf_counter() - t
     h = float(field.grid.spacing.min())
     print(f"\n#### {name}\n\ngrid {field.grid.shape}, voxel {h:.4g}, field built in {t_field:.2f} s\n")
-    print("| step (voxels) | skipping | adaptive pixels | march (s) | pixels marched | samples | skipped | RMSE | "
-          "max error | skip vs no-skip max diff |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    ref_skip = skips == (True,)
-    ref, info = render({**scene, "march": {"step": ref_step * h, "skip": ref_skip, "jitter": False}}, field=field)
-    print(f"| {ref_step:g} (reference) | {'yes' if ref_skip else 'no'} | no | {info['march_seconds']:.2f} | 1 | "
-          f"{info['samples']} | {info['skipped']} | 0 | 0 | |", flush=True)
+
+    def march(step, stride, **m):
+        own = {} if step is None else {"step": step * h, "stride": stride * h}
+        return {**scene, "march": {"skip": True, "jitter": False, **own, **m}}
+
+    ref, info = render(march(ref_step, ref_step, skip=skips == (True,)), field=field)
+    t_ref = info["march_seconds"]
+    truth = None
+    if truth_step:
+        truth, tinfo = render(march(truth_step, truth_step, skip=skips == (True,)), field=field)
+        e = ref - truth
+        print(f"reference: a plain march at {ref_step:g} voxel, {t_ref:.2f} s ({info['samples']} samples); "
+              f"against a {truth_step:g}-voxel march ({tinfo['march_seconds']:.1f} s) it has RMSE "
+              f"{np.sqrt(np.mean(e ** 2)):.4f} and a largest error of {np.abs(e).max():.4f}\n")
+    else:
+        print(f"reference: a plain march at {ref_step:g} voxel, {t_ref:.2f} s ({info['samples']} samples)\n")
+    print("| step / stride (voxels) | skipping | jitter | adaptive pixels | march (s) | × one voxel | pixels marched | "
+          "samples | skipped | RMSE | max error | RMSE, max vs converged | skip vs no-skip max diff |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     n = ref.shape[0] * ref.shape[1]
-    for st in steps:
+    base = {}
+    for _ in range(turns):  # the default against a plain voxel step, taking turns
+        for key, m in (("voxel", march(1.0, 1.0)), ("own", march(None, None)), ("own, jitter", march(None, None, jitter=True))):
+            img, inf = render(m, field=field)
+            if key not in base or inf["march_seconds"] < base[key][1]["march_seconds"]:
+                base[key] = (img, inf)
+
+    def row(step, stride, skip, ad, img, inf, jitter=False, diff=""):
+        e = img.astype(np.float64) - ref
+        label = "no" if not ad else f"{ad['tolerance']:g}, {inf['adaptive_levels']} levels" + (
+            "" if ad.get("levels") else " (auto)")
+        conv = ""
+        if truth is not None:
+            et = img.astype(np.float64) - truth
+            conv = f"{np.sqrt(np.mean(et ** 2)):.4f}, {np.abs(et).max():.3f}"
+        own = "own " + f"({inf['step'] / h:g} / {inf['stride'] / h:g})" if step is None else _label(step, stride)
+        print(f"| {own} | {'yes' if skip else 'no'} | {'yes' if jitter else 'no'} | {label} | "
+              f"{inf['march_seconds']:.2f} | {inf['march_seconds'] / base['voxel'][1]['march_seconds']:.2f} | "
+              f"{inf['pixels_marched'] / n:.3f} | {inf['samples']} | {inf['skipped']} | "
+              f"{np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {conv} | {diff} |", flush=True)
+
+    if (None, None) not in steps:
+        row(None, None, True, None, *base["own"])
+    row(None, None, True, None, *base["own, jitter"], jitter=True)
+    for step, stride in steps:
         imgs = {}
         for skip, ad in [(sk, None) for sk in skips] + [(True, a) for a in adaptive]:
-            img, info = render({**scene, "march": {"step": st * h, "skip": skip, "jitter": False, "adaptive": ad}},
-                               field=field)
+            known = {(1.0, 1.0): "voxel", (None, None): "own"}.get((step, stride))
+            if known and skip and ad is None:
+                img, inf = base[known]
+            else:
+                img, inf = render(march(step, stride, skip=skip, adaptive=ad), field=field)
             if ad is None:
                 imgs[skip] = img
-            e = img.astype(np.float64) - ref
             diff = f"{np.abs(imgs[True] - imgs[False]).max():.2e}" if skip and ad is None and False in imgs else ""
-            label = "no" if not ad else f"{ad['tolerance']:g}, {info['adaptive_levels']} levels" + (
-                "" if ad.get("levels") else " (auto)")
-            print(f"| {st:g} | {'yes' if skip else 'no'} | {label} | {info['march_seconds']:.2f} | "
-                  f"{info['pixels_marched'] / n:.3f} | {info['samples']} | {info['skipped']} | "
-                  f"{np.sqrt(np.mean(e ** 2)):.4f} | {np.abs(e).max():.4f} | {diff} |", flush=True)
+            row(step, stride, skip, ad, img, inf, diff=diff)
 
 
 def cthead_picture(path, size):
@@ -101,7 +146,7 @@ def main():
     args = ap.parse_args()
     for dt, rate in noise_rate():
         print(f"noise throughput ({dt}): {rate / 1e6:.2f} M points/s per octave")
-    steps = [0.5, 1.0, 2.0] if not args.quick else [1.0]
+    steps = [(0.5, 0.5), (1.0, 1.0), (2.0, 2.0), (0.25, 2.0)] if not args.quick else [(1.0, 1.0)]
     img = {"width": args.size, "height": args.size}
     adaptive = [{"tolerance": 0.02, "levels": 2}]
     run("default scene: fire on a dodecahedron", {"image": img}, steps, adaptive=adaptive)
@@ -117,10 +162,10 @@ def main():
         hd = {"source": {"type": "mesh", "path": str(PAWN)}, "image": {"width": 1920, "height": 1080}}
         adaptive = [{"tolerance": 0.02}] + adaptive + [{"tolerance": 0.05, "levels": 2},
                                                        {"tolerance": 0.02, "levels": 3}]
-        run("chess pawn on fire, 1920 x 1080", hd, [1.0, 2.0], skips=(True,), adaptive=adaptive)
+        run("chess pawn on fire, 1920 x 1080", hd, [(1.0, 1.0), (None, None)], skips=(True,), adaptive=adaptive)
         # Fur asks for a 0.3-voxel step (its strands are thin): its reference is a third of that.
-        run("chess pawn with fur, 1920 x 1080", {**hd, "texture": {"preset": "fur"}}, [0.3], skips=(True,),
-            adaptive=adaptive[:3], ref_step=0.1)
+        run("chess pawn with fur, 1920 x 1080", {**hd, "texture": {"preset": "fur"}}, [(None, None)], skips=(True,),
+            adaptive=adaptive[:3], ref_step=0.1, truth_step=None, turns=1)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20  # KiB on Linux
         print(f"\npeak memory of this process so far: {peak:.2f} GiB")
     if args.picture and CTHEAD.exists():

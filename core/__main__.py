@@ -87,7 +87,10 @@ def _parser():
     r.add_argument("--param", action=_Own, append=True, metavar="OP.NAME=VALUE",
                    help="[object] override a preset parameter, repeatable: " + ", ".join(presets.shared()))
     r.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="image size in pixels")
-    r.add_argument("--step", type=float, help="ray-marching step (world units; default: one voxel)")
+    r.add_argument("--step", type=float, help="ray-marching step where the medium is (world units; default: "
+                                               "the texture's own, in voxels)")
+    r.add_argument("--stride", type=float, help="the lattice rays walk, refined to the step where a sample has "
+                                                 "density (world units; default: the texture's own)")
     r.add_argument("--no-skip", action="store_true", help="march every step (no empty-space skipping)")
     r.add_argument("--adaptive", type=float, metavar="TOLERANCE",
                    help="adaptive pixels: interpolate pixels whose marched neighbours differ by at most this "
@@ -271,8 +274,9 @@ def _scene(args):
         tracks = _apply(scene, _options(shared, given[0] if given else {}), start, end)
     if args.size:
         scene.setdefault("image", {}).update(width=args.size[0], height=args.size[1])
-    if args.step is not None:
-        scene.setdefault("march", {})["step"] = args.step
+    for key in ("step", "stride"):
+        if getattr(args, key) is not None:
+            scene.setdefault("march", {})[key] = getattr(args, key)
     if args.no_skip:
         scene.setdefault("march", {})["skip"] = False
     if args.adaptive is not None:

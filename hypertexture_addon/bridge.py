@@ -261,6 +261,8 @@ def scene_dict(context, objs=None):
          "march": {"skip": bool(settings.skip), "jitter": bool(settings.jitter)}}
     if settings.step > 0:  # 0: the texture's own step
         s["march"]["step_voxels"] = float(settings.step)
+    if settings.stride > 0:
+        s["march"]["stride_voxels"] = float(settings.stride)
     if settings.adaptive_tolerance > 0:
         s["march"]["adaptive"] = {"tolerance": float(settings.adaptive_tolerance),
                                   "levels": int(settings.adaptive_levels)}

@@ -167,7 +167,12 @@ class _Scene:
     width: _prop("width", IMAGE_PARAMS["width"], max=1 << 20)
     height: _prop("height", IMAGE_PARAMS["height"], max=1 << 20)
     step: FloatProperty(name="Step (voxels)", default=0.0, min=0.0, max=MARCH_PARAMS["step_voxels"].hi,
-                        description="Ray-marching step in voxels; 0: the texture's own (fur asks for finer)")
+                        description="Ray-marching step in voxels where the medium is; 0: the texture's own "
+                                    "(fire and fur ask for finer)")
+    stride: FloatProperty(name="Stride (voxels)", default=0.0, min=0.0, max=MARCH_PARAMS["stride_voxels"].hi,
+                          description="The lattice rays walk, refined to the step where a sample has density "
+                                      "(density narrower than this between two samples can be missed); "
+                                      "0: the texture's own")
     skip: BoolProperty(name="Empty-Space Skipping", default=DEFAULT["march"]["skip"])
     jitter: BoolProperty(name="Jitter", default=DEFAULT["march"]["jitter"])
     adaptive_tolerance: FloatProperty(

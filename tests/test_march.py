@@ -116,6 +116,8 @@ def test_camera_rays_are_unit_and_centred():
     ({"texture": {"chain": [{"op": "bias", "b": 2}]}}, "must lie in"),
     ({"texture": {"chain": [{"op": "twirl"}]}}, "unknown texture operation"),
     ({"march": {"step": -1}}, "march.step"),
+    ({"march": {"stride": 0}}, "march.stride"),
+    ({"march": {"stride_voxels": 500}}, "march.stride_voxels"),
     ({"colour": 1}, "unknown scene key"),
     ({"r_inner": 0.5, "r_outer": 0.1}, "r_inner must be smaller"),
     ({"camera": {"target": [0, 0, 0]}}, "camera.position"),
@@ -207,6 +209,28 @@ def _one_ray(o, d, tn, tf, j, sample, step, sigma, epsilon):
             return np.append(rgb, alpha)
 
 
+def _one_ray_refined(o, d, tn, tf, j, sample, step, stride, sigma, epsilon):
+    """The march of one ray on a lattice of ``stride``, a segment either of whose ends has
+    density taken at ``step``: the oracle for the packed march's refinement."""
+    r = int(np.ceil(stride / step * (1 - 1e-12)))
+    sub = stride / r
+    rgb, alpha, k, before = np.zeros(3), 0.0, 0, False
+    while True:
+        t = tn + (k + j) * stride
+        if not t < tf:
+            return np.append(rgb, alpha)
+        D = sample((o + t * d)[None])[0][0]
+        ts = [t - stride + i * sub for i in range(1, r)] + [t] if D > 0 or before else []
+        for ti in ts:
+            Di, ci = (x[0] for x in sample((o + ti * d)[None]))
+            a = 1.0 if Di >= 1 else 1.0 - np.exp(-sigma * Di * sub)
+            w = (1.0 - alpha) * a
+            rgb, alpha = rgb + w * ci, alpha + w
+            if Di >= 1 or alpha >= 1 - epsilon:
+                return np.append(rgb, alpha)
+        before, k = D > 0, k + 1
+
+
 def test_packed_march_matches_each_ray_marched_alone(rng):
     """Rays that exit, turn opaque, reach the inner surface or miss, leaving in every order,
     with and without empty-space skipping: each ray's result is its own march's."""
@@ -254,3 +278,68 @@ def test_samplers_see_bounded_chunks_and_the_image_does_not_change(monkeypatch, 
     sizes.clear()
     chunked, _ = march(o, d, tn, tf, sample, 0.05, threads=1)
     assert max(sizes) == 300 and np.array_equal(whole, chunked)
+
+
+def _ball_rays(rng, n):
+    o = np.column_stack([rng.uniform(-1.2, 1.2, (n, 2)), np.full(n, -3.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1)) + rng.normal(0, 0.05, (n, 3))
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _ball(p):
+    D = np.clip((1.0 - np.linalg.norm(p, axis=1)) / 0.4, 0, 1)  # D = 1 inside r = 0.6
+    return D, np.column_stack([D, 1 - D, 0.5 + 0 * D])
+
+
+def test_refined_lattice_matches_each_ray_marched_alone(rng):
+    """A lattice of 0.3 refined to 0.07 where it meets density (5 samples a segment): each
+    ray of the packed march, with and without skipping, is its own march's."""
+    n = 300
+    o, d = _ball_rays(rng, n)
+    tn, tf = rng.uniform(0.5, 2.0, n), rng.uniform(2.5, 6.0, n)
+    tn[:10] = tf[:10] + 1
+    j = rng.random(n)
+    want = np.array([_one_ray_refined(o[i], d[i], tn[i], tf[i], j[i], _ball, 0.07, 0.3, 3.0, 1e-3)
+                     for i in range(n)])
+    assert 0 < (want[:, 3] >= 1 - 1e-3).sum() < n - 10
+    for sk in (None, lambda p: np.linalg.norm(p, axis=1) - 1.0):
+        got, st = march(o, d, tn, tf, _ball, 0.07, skip=sk, jitter=j, sigma=3.0, epsilon=1e-3, threads=1,
+                        stride=0.3)
+        assert np.allclose(got, want, rtol=0, atol=1e-12)
+
+
+def test_refined_lattice_is_the_fine_march_where_it_meets_density(rng):
+    """Where every stretch of density along a ray is longer than the stride, the lattice sees
+    it, and refining its segments gives the fine march's image (the same points, to rounding)
+    with fewer samples."""
+    n = 400
+    o = np.column_stack([rng.uniform(-0.5, 0.5, (n, 2)), np.full(n, -3.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1)) + rng.normal(0, 0.02, (n, 3))  # each passes within 0.8 of the centre:
+    d /= np.linalg.norm(d, axis=1, keepdims=True)  # density along 1.2 of it at least
+    tn, tf = np.full(n, 1.0), np.full(n, 5.0)
+    fine, st_fine = march(o, d, tn, tf, _ball, 0.05, sigma=3.0, threads=1)
+    lattice, st = march(o, d, tn, tf, _ball, 0.05, sigma=3.0, threads=1, stride=0.25)
+    assert np.allclose(lattice, fine, rtol=0, atol=1e-9)
+    assert st["samples"] < 0.6 * st_fine["samples"]
+
+
+def test_a_thin_inner_surface_is_found_where_a_plain_stride_misses_it(rng):
+    """An inner surface (D = 1) only 0.02 thick inside a soft layer 0.6 wide: a plain march
+    at the stride hits or misses it as its samples fall (the banding and wrong pixels of a
+    fixed step); the refined lattice finds it exactly as the fine march does."""
+    n = 200
+    o = np.column_stack([np.zeros((n, 2)), np.full(n, -2.0)])
+    d = np.tile([0.0, 0.0, 1.0], (n, 1))
+    tn, tf = np.full(n, 0.0), np.full(n, 4.0)
+    j = rng.random(n)
+
+    def sheet(p):  # the ramp 0.3 each side of z = 0, D = 1 within 0.01 of it
+        D = np.clip((0.31 - np.abs(p[:, 2])) / 0.3, 0, 1)
+        return D, np.column_stack([D, D, D])
+
+    fine, _ = march(o, d, tn, tf, sheet, 0.005, jitter=j, sigma=2.0, threads=1)
+    plain, _ = march(o, d, tn, tf, sheet, 0.25, jitter=j, sigma=2.0, threads=1)
+    refined, _ = march(o, d, tn, tf, sheet, 0.005, jitter=j, sigma=2.0, threads=1, stride=0.25)
+    assert np.all(fine[:, 3] == 1)  # the fine march always meets the surface
+    assert (plain[:, 3] < 0.99).mean() > 0.5  # the plain stride mostly goes through it
+    assert np.abs(refined - fine).max() < 0.01

@@ -69,7 +69,7 @@ def test_overlapping_objects_sum_their_media():
     start apart, at the shared room and at the box, so to sampling error: a fine step)."""
     one = shape("icosphere", (0, 0, 0), "fire")
     view = {"camera": {"position": [0, -6, 1], "target": [0, 0, 0], "fov": 35}, "image": SMALL,
-            "march": {"step_voxels": 0.25}}
+            "march": {"step_voxels": 0.25, "stride_voxels": 0.25}}
     twice, _ = render({"objects": [one, {**one, "name": "copy"}], **view})
     dense = {**one, "texture": {"preset": "fire", "opacity": 2 * validate(one)["texture_resolved"]["opacity"]}}
     ref, _ = render({"objects": [dense], **view})

@@ -34,7 +34,10 @@ TIME_PARAMS = {  # scene time: seconds = (frame - 1) / fps, so frame 1 is time 0
     "frame": Param(1.0, -1e9, 1e9, doc="the frame shown when the scene is not animated"),
 }
 MARCH_PARAMS = {
-    "step_voxels": Param(None, 0.01, 100, doc="the ray-marching step in voxels (default: the texture's own)"),
+    "step_voxels": Param(None, 0.01, 100, doc="the ray-marching step in voxels where the medium is "
+                                              "(default: the texture's own)"),
+    "stride_voxels": Param(None, 0.01, 100, doc="the march's lattice spacing in voxels, refined to the step "
+                                                "where a sample shows density (default: the texture's own)"),
 }
 DEFAULT = {
     "source": {"type": "shape", "name": "dodecahedron"},
@@ -148,11 +151,13 @@ def _validate_view(s):
         if isinstance(v, bool) or not isinstance(v, int) or not p.lo <= v <= p.hi:
             raise ValueError(f"image.{key} must be a whole number from {p.lo} to {p.hi}, got {v!r}")
     m = s["march"]
-    if m.get("step") is not None and not float(m["step"]) > 0:
-        raise ValueError(f"march.step must be > 0 (world units), got {m['step']}")
-    sv = MARCH_PARAMS["step_voxels"]
-    if m.get("step_voxels") is not None and not sv.lo <= float(m["step_voxels"]) <= sv.hi:
-        raise ValueError(f"march.step_voxels must lie in [{sv.lo}, {sv.hi}] (voxels), got {m['step_voxels']}")
+    for key in ("step", "stride"):
+        if m.get(key) is not None and not float(m[key]) > 0:
+            raise ValueError(f"march.{key} must be > 0 (world units), got {m[key]}")
+    for key in ("step_voxels", "stride_voxels"):
+        sv = MARCH_PARAMS[key]
+        if m.get(key) is not None and not sv.lo <= float(m[key]) <= sv.hi:
+            raise ValueError(f"march.{key} must lie in [{sv.lo}, {sv.hi}] (voxels), got {m[key]}")
     if not 0 < float(m.get("epsilon", 1e-3)) < 1:
         raise ValueError(f"march.epsilon must lie in (0, 1), got {m.get('epsilon')}")
     check_adaptive(m.get("adaptive"))

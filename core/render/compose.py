@@ -37,6 +37,9 @@ def clusters(tn, tf):
     Returns (rank (n, objects): the cluster's place along the ray of each object, -1 where the
     ray misses it; the number of ranks). Intervals that only touch are apart."""
     n, k = tn.shape
+    if k == 1:  # one object: its own cluster wherever the ray meets it
+        rank = np.where(tn < tf, 0, -1)
+        return rank, int(rank.max()) + 1 if rank.size else 0
     order = np.argsort(tn, axis=1, kind="stable")
     a, b = np.take_along_axis(tn, order, axis=1), np.take_along_axis(tf, order, axis=1)
     hit = a < b
@@ -121,8 +124,11 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
         live = np.flatnonzero(at.any(axis=1))
         if not live.size:
             continue
-        keys, groups = np.unique(np.packbits(at[live], axis=1), axis=0, return_inverse=True)
-        groups = np.asarray(groups).reshape(-1)
+        if at.shape[1] == 1:  # one object: one group
+            keys, groups = [0], np.zeros(live.size, dtype=np.intp)
+        else:
+            keys, groups = np.unique(np.packbits(at[live], axis=1), axis=0, return_inverse=True)
+            groups = np.asarray(groups).reshape(-1)
         done = 0
         for g in range(len(keys)):
             rays = live[groups == g]
@@ -136,13 +142,15 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
                 md = media[members[0]]
                 i = members[0]
                 rgba, st = march(_rows(org, rays), dirs[rays], gn[rays, i], gf[rays, i], md.sample, md.step,
-                                 md.skip if skip else None, jit[rays], epsilon, md.sigma, progress=tick)
+                                 md.skip if skip else None, jit[rays], epsilon, md.sigma, progress=tick,
+                                 stride=md.stride, dense=md.dense)
             else:
                 ms = [media[i] for i in members]
                 boxes = [grids[i] for i in members]
                 t0, t1 = rn[rays][:, members].min(axis=1), rf[rays][:, members].max(axis=1)
                 rgba, st = march(_rows(org, rays), dirs[rays], t0, t1, mixed(ms, boxes), min(md.step for md in ms),
-                                 mixed_skip(ms, boxes) if skip else None, jit[rays], epsilon, progress=tick)
+                                 mixed_skip(ms, boxes) if skip else None, jit[rays], epsilon, progress=tick,
+                                 stride=min(md.stride for md in ms))
             front = 1.0 - out[rays, 3:4]
             out[rays] += front * rgba
             stats = {"samples": stats["samples"] + st["samples"], "skipped": stats["skipped"] + st["skipped"],

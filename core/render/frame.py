@@ -36,9 +36,11 @@ class Medium:
     s: dict
     field: Field
     sample: object
+    dense: object  # the same sampler, faster where most points have density (``march``'s refined segments)
     skip: object
     sigma: float
     step: float
+    stride: float
     r_inner: float
     r_outer: float
     amax: float
@@ -53,14 +55,20 @@ def animation_reach(scene, s, unit):
     return combine_needs([reach(validate(scene, fr), unit) for fr in animation.frames(scene)])
 
 
-def _step(s, texs, h):
-    """The march step: the scene's (world units or voxels), else the texture's own in voxels."""
+def _steps(s, texs, h):
+    """The march's step and stride (``core.render.march``): the scene's (world units or
+    voxels), else the textures' own in voxels (the finest of each); a stride of 0, or one
+    below the step, is the step."""
     m = s["march"]
-    if m.get("step") is not None:
-        return float(m["step"])
-    if m.get("step_voxels") is not None:
-        return float(m["step_voxels"]) * h
-    return min(t["step"] for t in texs) * h
+
+    def pick(key, own):
+        if m.get(key) is not None:
+            return float(m[key])
+        if m.get(key + "_voxels") is not None:
+            return float(m[key + "_voxels"]) * h
+        return own * h
+    step = pick("step", min(t["step"] for t in texs))
+    return step, max(step, pick("stride", min(t["stride"] or t["step"] for t in texs)))
 
 
 def _skip(field, boxes, r_outer, reach_out=0.0):
@@ -156,20 +164,21 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
                 field.memo["lipschitz"] = axis_lipschitz(grid)
         lip = field.memo["lipschitz"]
 
-    def sampler(t):
+    def sampler(t, lip=lip):
         return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip, s["time"])
 
     def sigma(t):
         return t["opacity"] / (r_outer - r_inner)
 
     sample = sampler(texs[0])
+    dense = sampler(texs[0], None) if lip is not None else sample  # the split (sampler.py) costs where most points count
     if s.get("layers"):
         layers = [(control.clip_weight(layer, grid, field.room, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
-        sample = control.layered_sampler(sample, sigma(texs[0]), layers)
+        sample = dense = control.layered_sampler(sample, sigma(texs[0]), layers)
     skip = _skip(field, [displacement_box(t) for t in texs], r_outer, max(surface_reach(t) for t in texs))
-    return Medium(s, field, sample, skip, sigma(texs[0]), _step(s, texs, h), r_inner, r_outer, amax, t_field,
-                  FIELD_SHARE if built else 0.0)
+    return Medium(s, field, sample, dense, skip, sigma(texs[0]), *_steps(s, texs, h), r_inner, r_outer, amax,
+                  t_field, FIELD_SHARE if built else 0.0)
 
 
 def finest_detail(md):
@@ -276,8 +285,8 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
     names = checked.get("names") or [objects.default_name(scene, 0)]
     each = [{"name": name, "field_seconds": md.t_field, "grid": md.field.grid.shape,
-             "voxel_size": float(md.field.grid.spacing.min()), "step": md.step, "r_inner": md.r_inner,
-             "r_outer": md.r_outer, "max_displacement": md.amax} for name, md in zip(names, mds)]
+             "voxel_size": float(md.field.grid.spacing.min()), "step": md.step, "stride": md.stride,
+             "r_inner": md.r_inner, "r_outer": md.r_outer, "max_displacement": md.amax} for name, md in zip(names, mds)]
     info = {**each[0], "field_seconds": sum(md.t_field for md in mds), "march_seconds": t_march,
             "samples": stats["samples"], "skipped": stats["skipped"], "steps": stats["steps"],
             "pixels_marched": marched, "adaptive_levels": levels, "camera": cam, "objects": each}

@@ -1,16 +1,26 @@
 """Ray marching hypertexture (paper Sect. 2.3), vectorised over all live rays.
 
-Rays start at their box entry mu_0 and sample at r(k) = mu_0 + (k + j) * step (eq. 6; j a
-per-pixel jitter in [0, 1) or 0). Each sample's density D gives an opacity corrected for
-the step, alpha = 1 - exp(-sigma D step), composited front to back. A ray stops at exit
-(mu_1), at the inner surface (D = 1: the remaining transmittance takes that surface's
+Rays start at their box entry mu_0 and walk a lattice r(k) = mu_0 + (k + j) * stride (eq. 6;
+j a per-pixel jitter in [0, 1) or 0). Where the medium is, the lattice is not fine enough: a
+fire's soft region is often thinner along a ray than a voxel, and its inner surface shows
+slivers a fraction of a voxel thick, which a fixed step hits or misses depending on where
+its samples fall (contour bands, and pixels that are simply wrong). So the lattice is
+refined where it meets the medium: a segment between two lattice samples either of which
+has density is sampled at ``step``, its r = ceil(stride / step) samples at
+mu_0 + (k - 1 + j) * stride + i * stride / r, i = 1..r. Each sample's density D gives an
+opacity over the length it stands for (stride / r), alpha = 1 - exp(-sigma D stride / r),
+composited front to back. Along a refined segment the result is the fine march's own (the
+same points in the same order, so the same bits without jitter); what the lattice can miss
+is a feature of density narrower than the stride lying wholly between two empty lattice
+samples (the texture's ``stride`` says how wide a feature it must not miss). A ray stops at
+exit (mu_1), at the inner surface (D = 1: the remaining transmittance takes that surface's
 colour), or when its accumulated opacity reaches 1 - epsilon. Finished rays are dropped
-from the working set after every step.
+from the working set after every stride.
 
 Empty-space skipping (Hart 1996, sphere tracing): the caller may give ``skip(p)``, a lower
 bound on the distance from p to anywhere D can be non-zero. A ray then jumps a whole number
-of steps that fit in that distance, so it lands on the same sample lattice as plain
-marching and the image is identical, with far fewer density evaluations.
+of strides that fit in that distance, so it lands on the same lattice as plain marching and
+the image is identical, with far fewer density evaluations.
 """
 from __future__ import annotations
 
@@ -91,15 +101,19 @@ def ray_box(origins, dirs, lo, hi):
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / dirs
-        t0 = (lo - origins) * inv
-        t1 = (hi - origins) * inv
-    # A zero direction component: inside the slab -> (-inf, inf), outside -> never entered.
+        eye = origins[:1] if origins.strides[0] == 0 else origins  # one eye: subtract it once
+        t0 = (lo - eye) * inv
+        t1 = (hi - eye) * inv
     par = dirs == 0
-    inside = (origins >= lo) & (origins <= hi)
-    t0 = np.where(par, np.where(inside, -np.inf, np.inf), t0)
-    t1 = np.where(par, np.inf, t1)
-    tmin = np.fmin(t0, t1).max(axis=1)
-    tmax = np.fmax(t0, t1).min(axis=1)
+    if par.any():  # a zero direction component: inside the slab -> (-inf, inf), outside -> never entered
+        inside = (origins >= lo) & (origins <= hi)
+        t0 = np.where(par, np.where(inside, -np.inf, np.inf), t0)
+        t1 = np.where(par, np.inf, t1)
+        near, far = np.fmin(t0, t1), np.fmax(t0, t1)
+    else:
+        near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+    tmin = np.maximum(np.maximum(near[:, 0], near[:, 1]), near[:, 2])
+    tmax = np.minimum(np.minimum(far[:, 0], far[:, 1]), far[:, 2])
     return np.maximum(tmin, 0.0), tmax
 
 
@@ -121,14 +135,22 @@ class _Stopped(Exception):
     """A tile's march told to stop because another tile's progress raised."""
 
 
+def sub_steps(step, stride):
+    """How many samples a refined segment of the lattice takes: the stride cut into pieces
+    no longer than ``step``."""
+    return max(1, int(np.ceil(stride / step * (1 - 1e-12))))
+
+
 def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, epsilon=1e-3,
-          sigma=1.0, max_steps=100_000, progress=None, threads=None):
+          sigma=1.0, max_steps=100_000, progress=None, threads=None, stride=None, dense=None):
     """Front-to-back ray marching of ``sample`` along each ray.
 
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
     (already shaded) colour of that sample. ``sigma`` is the opacity per unit length at
     D = 1; a sampler may instead return a third array, the extinction per unit length of
     each sample (blended textures of different opacity, ``core.description.control``).
+    ``stride`` (default ``step``): the lattice's spacing; a segment of it whose ends show
+    density is sampled at ``step`` (see the module's docstring).
     ``progress(fraction of rays finished)`` is called every step, always in the caller's
     thread (it may raise to stop).
     Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
@@ -140,8 +162,9 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     """
     n = origins.shape[0]
     threads = THREADS if threads is None else int(threads)
+    stride = step if stride is None else max(float(stride), step)
     j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
-    args = (sample, step, skip, epsilon, sigma, max_steps)
+    args = (sample, dense or sample, step, stride, skip, epsilon, sigma, max_steps)
     if threads < 2 or n < PARALLEL_FROM:
         return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
     tiles = [slice(i, None, threads) for i in range(threads)]
@@ -181,24 +204,37 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     return rgba, stats
 
 
-def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, max_steps, progress):
-    """``march`` on one thread: all live rays advance one step per round.
+def _evaluate(sample, p, sigma):
+    """(density, rgb, extinction per unit length) at the points p."""
+    res = _sampled(sample, p)
+    return res[0], res[1], (res[2] if len(res) > 2 else sigma * res[0])
+
+
+def _opacity(D, ext, length):
+    """Each sample's opacity over the ``length`` it stands for; the inner surface (D >= 1) is opaque."""
+    return np.where(D >= 1.0, 1.0, -np.expm1(-ext * length))
+
+
+def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, epsilon, sigma, max_steps, progress):
+    """``march`` on one thread: all live rays advance one stride per round.
 
     The live rays' state is kept packed (one row per live ray): each round works on it
     without gathering, and rays that leave (past the box's exit, opaque, or at the inner
     surface) are written out and their rows refilled from the end. Rays that share one
     origin (a perspective camera's broadcast) keep it once. A ray whose last sample had
-    density asks ``skip`` nothing: the medium is at most a step away, so the bound could
+    density asks ``skip`` nothing: the medium is at most a stride away, so the bound could
     not jump it (it would be sampled all the same)."""
     n = origins.shape[0]
     out = np.zeros((n, 4))
     stats = {"samples": 0, "skipped": 0, "steps": 0}
+    r = sub_steps(step, stride)
+    sub = stride / r  # the length each sample stands for
     shared = n > 0 and origins.strides[0] == 0
     ids = np.flatnonzero(t_near < t_far)
     o = origins[:1] if shared else origins[ids]
     d, tn, tf, jj = dirs[ids], t_near[ids], t_far[ids], j[ids]
-    kk = np.zeros(ids.size)  # sample index along each ray
-    near = np.zeros(ids.size, dtype=bool)  # its last sample had density
+    kk = np.zeros(ids.size)  # lattice sample index along each ray
+    near = np.zeros(ids.size, dtype=bool)  # its last lattice sample had density
     rgb, alpha = np.zeros((ids.size, 3)), np.zeros(ids.size)
     lim = 1.0 - epsilon
     total = max(ids.size, 1)
@@ -220,52 +256,90 @@ def _march(origins, dirs, t_near, t_far, j, sample, step, skip, epsilon, sigma, 
         if not shared:
             o = o[:m]
 
+    def composite(at, D, c, a):
+        """Add the samples (columns, in order along each ray) to the rays ``at``; returns
+        which rays are finished (opaque, or at the inner surface)."""
+        done = np.zeros(at.size, dtype=bool)
+        for k in range(a.shape[1]):
+            w = (1.0 - alpha[at]) * np.where(done, 0.0, a[:, k])
+            rgb[at] += w[:, None] * c[:, k]
+            alpha[at] += w
+            done |= (D[:, k] >= 1.0) | (alpha[at] >= lim)
+        return done
+
+    def segments(rows, end=None):
+        """The segments ending at the lattice samples of rays ``rows``, at the step: their
+        r - 1 inner samples, then the lattice sample's own (``end`` = its (D, rgb,
+        extinction) where known, else sampled with them). Returns [(rays, D, rgb,
+        opacity)], columns in order along the rays."""
+        back = (np.arange(1, r + (end is None)) - r) * sub
+        parts = []
+        per = max(1, SAMPLE_CHUNK // r)  # rays per sampler call, so its arrays stay bounded
+        for i in range(0, rows.size, per):
+            at = rows[i:i + per]
+            q = (o if shared else o[at])[:, None, :] + (t[at][:, None] + back)[..., None] * d[at][:, None, :]
+            Dk, ck, ek = _evaluate(dense, q.reshape(-1, 3), sigma)
+            stats["samples"] += Dk.size
+            Dk, ck, ek = Dk.reshape(at.size, -1), ck.reshape(at.size, -1, 3), ek.reshape(at.size, -1)
+            if end is not None:
+                De, ce, ee = (a[i:i + per] for a in end)
+                Dk, ek = np.column_stack([Dk, De]), np.column_stack([ek, ee])
+                ck = np.concatenate([ck, ce[:, None]], axis=1)
+            parts.append((at, Dk, ck, _opacity(Dk, ek, sub)))
+        return parts
+
     while ids.size and stats["steps"] < max_steps:
         stats["steps"] += 1
         if progress is not None:
             progress(1.0 - ids.size / total)
-        t = tn + (kk + jj) * step
+        t = tn + (kk + jj) * stride
         past = np.flatnonzero(~(t < tf))
         if past.size:
             leave(past)
             if not ids.size:
                 break
-        p = o + t[:, None] * d
-        now = None  # the rays sampled this round (None: all)
+        rows = slice(None)  # the rays sampled this round
         if skip is not None:
             ask = np.flatnonzero(~near)
-            jump = np.floor(skip(p[ask]) / step) if ask.size else np.zeros(0)
-            far = jump >= 1
-            if far.any():  # these rays move on whole steps and are sampled next round
-                kk[ask[far]] += jump[far]
-                stats["skipped"] += int(jump[far].sum())
-                now = np.ones(ids.size, dtype=bool)
-                now[ask[far]] = False
-                now = np.flatnonzero(now)
-                if not now.size:
-                    continue
-                p = p[now]
-        stats["samples"] += p.shape[0]
-        res = _sampled(sample, p)
-        D, c = res[0], res[1]
-        ext = res[2] if len(res) > 2 else sigma * D  # layered textures bring their own opacity
-        a = 1.0 - np.exp(-ext * step)
-        solid = D >= 1.0  # the inner surface: opaque
-        a = np.where(solid, 1.0, a)
-        rows = slice(None) if now is None else now
+            if ask.size:
+                jump = np.floor(skip((o if shared else o[ask]) + t[ask, None] * d[ask]) / stride)
+                far = jump >= 1
+                if far.any():  # these rays move on whole strides and are sampled next round
+                    kk[ask[far]] += jump[far]
+                    stats["skipped"] += int(jump[far].sum())
+                    keep = np.ones(ids.size, dtype=bool)
+                    keep[ask[far]] = False
+                    rows = np.flatnonzero(keep)
+                    if not rows.size:
+                        continue
         kk[rows] += 1
-        near[rows] = D > 0
-        # Only samples with opacity add anything (w = 0 adds 0): composite those alone.
-        hit = np.flatnonzero(a > 0)
-        if not hit.size:
-            continue
-        at = hit if now is None else now[hit]
-        w = (1.0 - alpha[at]) * a[hit]
-        rgb[at] += w[:, None] * c[hit]
-        alpha[at] += w
-        finished = solid[hit] | (alpha[at] >= lim)
-        if finished.any():
-            leave(at[finished])
+        if r == 1:  # the lattice is the step: each sample stands for one step
+            p = (o if shared else o[rows]) + t[rows, None] * d[rows]
+            D, c, ext = _evaluate(sample, p, sigma)
+            stats["samples"] += D.size
+            shows = (D > 0) | (ext > 0)
+            near[rows] = shows
+            hit = np.flatnonzero(shows)
+            at = hit if isinstance(rows, slice) else rows[hit]
+            parts = [(at, D[hit, None], c[hit, None], _opacity(D[hit], ext[hit], sub)[:, None])]
+        else:  # a segment either of whose ends shows density is sampled at the step
+            rows = np.arange(ids.size) if isinstance(rows, slice) else rows
+            inside = near[rows]
+            lone, rows = rows[~inside], rows[inside]  # rays in the medium: their whole segment at once
+            p = (o if shared else o[lone]) + t[lone, None] * d[lone]
+            D, c, ext = _evaluate(sample, p, sigma)
+            stats["samples"] += D.size
+            shows = (D > 0) | (ext > 0)
+            near[lone] = shows
+            enter = np.flatnonzero(shows)
+            whole = segments(rows)
+            for at, Dk, _, a in whole:
+                near[at] = (Dk[:, -1] > 0) | (a[:, -1] > 0)
+            parts = segments(lone[enter], (D[enter], c[enter], ext[enter])) + whole
+        finished = [at[composite(at, *cols)] for at, *cols in parts if at.size]
+        finished = np.concatenate(finished) if finished else np.zeros(0, dtype=np.intp)
+        if finished.size:
+            leave(np.sort(finished))
     if ids.size:  # stopped by max_steps
         out[ids, :3] = rgb
         out[ids, 3] = alpha

@@ -23,7 +23,10 @@ from .operations import OPS
 TEXTURE_PARAMS = {
     "opacity": Param(8.0, 0, 1e9, doc="optical depth across the soft region at D = 1", soft=(0, 100)),
     "r_outer": Param(0.12, 1e-6, 10, doc="the soft region's outer radius, texture units"),
-    "step": Param(1.0, 1e-3, 100, doc="the march step it asks for, in voxels"),
+    "step": Param(1.0, 1e-3, 100, doc="the march step it asks for where the medium is, in voxels"),
+    "stride": Param(0.0, 0, 100, doc="the march's lattice spacing in voxels, refined to the step where a "
+                                     "sample shows density; 0: the step (the narrowest feature the lattice "
+                                     "must not miss between two samples)"),
 }
 TEXTURE_KEYS = set(TEXTURE_PARAMS) | {"chain", "colour", "description"}
 

@@ -162,7 +162,7 @@ def test_the_add_on_at_default_settings_renders_the_file_as_the_command_line_doe
     scene = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
     (obj,) = scene["objects"]
     assert obj["texture"] == {"preset": preset} and "unit" not in obj and "r_outer" not in obj
-    assert "step_voxels" not in scene["march"] and "adaptive" not in scene["march"]
+    assert not {"step_voxels", "stride_voxels", "adaptive"} & set(scene["march"])
     assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
     mine = image_array(bpy.data.images["Hypertexture"])
     cli, _ = fresh.core.scene.render({"source": {"type": "mesh", "path": str(PAWN)}, "texture": {"preset": preset},
@@ -357,7 +357,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
     look.bake_voxel_size = 0.125
     ht = bpy.context.scene.hypertexture
     ht.width, ht.height = 60, 30
-    ht.step, ht.skip, ht.jitter, ht.transparent = 0.5, False, False, False
+    ht.step, ht.stride, ht.skip, ht.jitter, ht.transparent = 0.5, 2.0, False, False, False
     ht.adaptive_tolerance, ht.adaptive_levels = 0.03, 3
     ht.bake_lighting = "SCENE"
     got = fresh.hypertexture_addon.bridge.scene_dict(bpy.context)
@@ -384,7 +384,7 @@ def test_scene_dict_is_the_mapping_written_out(fresh):
                    "field": {"resolution": 40}, "r_inner": pytest.approx(-0.1), "r_outer": pytest.approx(0.2),
                    "unit": 1.0, "bake": {"voxel_size": 0.125}}
     assert got == {"fps": 24.0, "frame": 1.0, "image": {"width": 60, "height": 30, "background": [0.0015, 0.0015, 0.0023]},
-                   "march": {"skip": False, "jitter": False, "step_voxels": 0.5,
+                   "march": {"skip": False, "jitter": False, "step_voxels": 0.5, "stride_voxels": 2.0,
                              "adaptive": {"tolerance": pytest.approx(0.03), "levels": 3}},
                    "bake": {"lighting": "scene"}}
 
