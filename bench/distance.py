@@ -1,6 +1,6 @@
 """Distance transforms: speed against error, the paper's Table 1/2 columns (and more).
 
-    python bench/distance.py [--volume cthead|cthead-aniso|headsq|shell|ball|all] [--quick]
+    python bench/distance.py [--volume cthead|cthead-aniso|cthead-scan|headsq|shell|ball|all] [--quick]
 
 For each method: execution time (best of a few runs in this process), time relative to
 our exact transform and to scipy.ndimage.distance_transform_edt (run here, same input),
@@ -62,6 +62,9 @@ def volumes(which):
                 out.append(("UNC CThead 256x256x99, f >= 150.5, unit voxels", mask, (1.0, 1.0, 1.0), True))
             if which in ("cthead-aniso", "all"):
                 out.append(("UNC CThead, file spacing 2:1:1 (z:y:x)", mask, tuple(g.spacing), False))
+            if which in ("cthead-scan", "all"):  # squared spacings that share no unit, as most scanners write
+                out.append(("UNC CThead at a scanner's spacing 1.5:0.957:0.957 (z:y:x)", mask, (1.5, 0.957, 0.957),
+                            False))
         else:
             print(f"(skipping CThead: {p} not found)")
     if which in ("headsq", "all"):
@@ -176,7 +179,8 @@ def pipelines(mask, spacing, rep):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "headsq", "shell", "ball", "all"])
+    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "cthead-scan", "headsq", "shell", "ball",
+                                                      "all"])
     ap.add_argument("--quick", action="store_true", help="one run per method, no EVDT")
     ap.add_argument("--bands", default="2,4,8", help="band widths in voxels for the banded exact rows")
     args = ap.parse_args()

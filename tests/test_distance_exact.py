@@ -25,7 +25,8 @@ def scipy_signed(mask, spacing):
     return ndi.distance_transform_edt(~s0, sampling=spacing) * classify(mask, s0)
 
 
-@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1, 1, 10), (10, 1, 1)])
+@pytest.mark.parametrize("spacing", [(1, 1, 1), (2.0, 1.0, 1.0), (0.7, 1.3, 2.9), (1, 1, 10), (10, 1, 1),
+                                     (1.5, 0.957, 0.957)])
 def test_exact_matches_scipy_on_random_volumes(way, rng, spacing):
     for _ in range(4):
         shape = tuple(rng.integers(5, 40, 3))
@@ -101,7 +102,7 @@ def test_sparse_rows_and_small_chunks_stay_exact(way, rng, spacing, monkeypatch)
 
 
 @pytest.mark.parametrize("axes", [(0, 1, 2), (0, 2, 1), (1, 2, 0)])
-@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi)])
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (1.5, 3.2, 3.2), (1.0, 2 ** 0.5, np.pi), (1.5, 0.957, 0.957)])
 @pytest.mark.parametrize("chunk", [None, 3000])
 def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chunk, monkeypatch):
     """The 1-D pass along each axis in turn (x, y, z), with the envelopes along the other
@@ -124,6 +125,24 @@ def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chun
     else:
         np.testing.assert_allclose(ours, ref, rtol=1e-6)
     np.testing.assert_allclose(exact.edt_squared(mask, spacing), ref, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("spacing, works", [((1.5, 0.957, 0.957), ["float32", "float64"]),
+                                             ((1.5, 0.957, 1.1), ["float64", "float64"])])
+def test_a_scanners_spacing_takes_its_in_plane_passes_in_whole_units(rng, spacing, works, monkeypatch):
+    """Slices 1.5 apart and pixels of 0.957 share no unit, but the pixels' two passes do:
+    those run in float32 whole units (exact), and only the slices' pass in float64; the
+    distances are SciPy's to float32 rounding, as on the all-float path."""
+    from core.field.distance import exact
+    seen = []
+    real = exact.line_pass
+    monkeypatch.setattr(exact, "line_pass", lambda f, axis, w, w2, work: (seen.append(np.dtype(work).name),
+                                                                          real(f, axis, w, w2, work)))
+    mask = rng.random((60, 90, 90)) < 0.003
+    ours = exact.edt(mask, spacing).astype(np.float64)
+    ref = ndi.distance_transform_edt(~mask, sampling=spacing)
+    assert seen == works
+    np.testing.assert_allclose(ours, ref, rtol=2e-7, atol=0)
 
 
 def test_the_1d_pass_takes_the_longest_axis_of_a_small_volume():

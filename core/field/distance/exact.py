@@ -156,14 +156,38 @@ def edt(sites, spacing):
     sp = [float(s) for s in spacing]
     ints = integer_weights(sp, sites.shape)
     if ints is None:
-        f, axes = _passes(sites, sp, [s * s for s in sp], np.float32, np.float64)
-        return _in_original_order(f, axes, np.sqrt)
+        return _two_in_units(sites, sp)
     k, unit = ints
     f, axes = _passes(sites, np.sqrt(k), k, np.float32, np.float32)
     f = _in_original_order(f, axes, np.sqrt)
     if unit != 1.0:
         f *= np.float32(unit)
     return f
+
+
+def _two_in_units(sites, sp):
+    """``edt`` where the three squared spacings share no unit: when the first two passes'
+    do (a scan's in-plane spacing, 0.957 : 0.957 beside slices 1.5 apart), those two run in
+    their unit, where their sums are whole numbers below 2**24 and float32 is exact (and the
+    window may take the second), and are scaled once into world units (one rounding, as
+    the float path rounds each pass's result); the last pass then takes float64 envelopes
+    on them, as everywhere else."""
+    pair, axes = None, _pass_axes(sites.shape)
+    for order in [axes] + [(a, b, c) for a in (0, 1, 2) for b, c in [sorted({0, 1, 2} - {a})] if (a, b, c) != axes]:
+        pair = integer_weights([sp[order[1]], sp[order[2]]], (sites.shape[order[1]], sites.shape[order[2]]))
+        if pair is not None:
+            axes = order
+            break
+    a, b, c = axes
+    if pair is None:
+        f, axes = _passes(sites, sp, [s * s for s in sp], np.float32, np.float64)
+        return _in_original_order(f, axes, np.sqrt)
+    (kb, kc), unit = pair
+    f = _row_squared(sites, kc, np.float32, axes)
+    line_pass(f, 1, np.sqrt(kb), kb, np.float32)
+    f *= np.float32(unit * unit)
+    line_pass(f, 0, sp[a], sp[a] * sp[a], np.float64)
+    return _in_original_order(f, axes, np.sqrt)
 
 
 def row_index_distance(sites, limit, axis=-1):
