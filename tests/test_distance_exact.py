@@ -128,7 +128,7 @@ def test_every_pass_order_gives_the_same_distances(way, rng, axes, spacing, chun
 
 
 @pytest.mark.parametrize("spacing, works", [((1.5, 0.957, 0.957), ["float32", "float64"]),
-                                             ((1.0, 2 ** 0.5, np.pi), ["float64", "float64"])])
+                                             ((1.0, 2 ** 0.25, np.pi), ["float64", "float64"])])
 def test_a_scanners_spacing_takes_its_in_plane_passes_in_whole_units(rng, spacing, works, monkeypatch):
     """Slices 1.5 apart and pixels of 0.957 share no unit, but the pixels' two passes do:
     those run in float32 whole units (exact), and only the slices' pass in float64; the
