@@ -213,3 +213,19 @@ def test_chains_whose_density_steps_can_fill_zero_are_not_split(rng, monkeypatch
     _sphere_sampler(FIRE_CHAIN, np.ones(3))(p)
     _sphere_sampler(FIRE_CHAIN[:1] + [{"op": "fur", "spacing": 0.3, "length": 0.5, "radius": 0.05}], np.ones(3))(p)
     assert seen == [True, False]
+
+
+def test_fur_is_zero_between_its_filaments_and_the_cut_changes_nothing_visible(rng, monkeypatch):
+    """The filaments' Gaussian is cut at FUR_CUT radii (below e**-16 of its peak): most of the
+    fur's shell then has no density at all, and the density elsewhere is the uncut one's."""
+    from core.texture import operations
+    chain = [{"op": "fur", "spacing": 0.3, "length": 0.5, "radius": 0.01}]
+    r = 2.0 + rng.uniform(0.32, 0.45, 20000)  # within the filaments' reach, above the soft shell (0.3)
+    v = rng.normal(size=(20000, 3))
+    p = v / np.linalg.norm(v, axis=1, keepdims=True) * r[:, None]
+    cut, _ = _sphere_sampler(chain, None)(p)
+    bound = np.exp(-operations.FUR_CUT ** 2)
+    monkeypatch.setattr(operations, "FUR_CUT", np.inf)
+    whole, _ = _sphere_sampler(chain, None)(p)
+    assert (cut == 0).mean() > 0.8 and (whole > 0).mean() > 0.99
+    assert np.abs(cut - whole).max() <= bound

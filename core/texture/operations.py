@@ -248,6 +248,12 @@ def fur_reach(st):
     return st["length"] + st["radius"]
 
 
+# Radii beyond which a filament's Gaussian (below e**-16, 1.1e-7 of its peak) is zero: the space
+# between filaments then has no density, so it takes no colour or normals and the march's
+# lattice passes it (``core.render.march``); the image changes by less than 1e-6.
+FUR_CUT = 4.0
+
+
 def _fur(st, D, ctx):
     """Filaments grown along the normal from random surface roots.
 
@@ -255,7 +261,8 @@ def _fur(st, D, ctx):
     the point's foot on the surface are searched), projected onto the tangent plane there.
     A filament rises along the normal n; with ``curl`` it winds round its root (radius
     growing with height h, ``curl`` turns per unit length). Density is a Gaussian of the
-    distance to the filament axis (``radius``), tapering to 0 at ``length``.
+    distance to the filament axis (``radius``), cut at ``FUR_CUT`` radii and tapering to 0
+    at ``length``.
     """
     p, seed = ctx.p, ctx.seed
     lam, L, rho, curl = st["spacing"], st["length"], st["radius"], st["curl"]
@@ -277,7 +284,9 @@ def _fur(st, D, ctx):
         axis = root + h[:, None] * n + wind
         best = np.minimum(best, np.einsum("ij,ij->i", p - axis, p - axis))
     taper = np.clip(1.0 - h / L, 0.0, 1.0)
-    return np.maximum(D, np.exp(-best / (rho * rho)) * taper)
+    near = best < (FUR_CUT * rho) ** 2
+    strand = np.where(near, np.exp(-best / (rho * rho)), 0.0)
+    return np.maximum(D, strand * taper)
 
 
 register(Op("fur", {
