@@ -171,7 +171,7 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
         return t["opacity"] / (r_outer - r_inner)
 
     sample = sampler(texs[0])
-    dense = sampler(texs[0], None) if lip is not None else sample  # the split (sampler.py) costs where most points count
+    dense = sampler(texs[0], None) if lip is not None else sample  # no warp split: for points in the medium
     if s.get("layers"):
         layers = [(control.clip_weight(layer, grid, field.room, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]

@@ -2,6 +2,8 @@
 import os
 import subprocess
 import sys
+import threading
+import time
 import zipfile
 from pathlib import Path
 
@@ -599,6 +601,41 @@ def test_esc_during_the_field_build_stops_it(suzanne, fresh, monkeypatch):
     assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
     assert max(seen) < fresh.core.render.frame.FIELD_SHARE  # it stopped within the build
     assert not any(k[0] == "field" for k in fresh.hypertexture_addon.bridge.CACHE._items)
+
+
+def test_a_million_face_object_reports_progress_stops_on_esc_and_renders(fresh, monkeypatch):
+    """A sculpt-sized object (an icosphere of 1.3M faces): while its field builds, progress
+    comes at least every few seconds, and Esc pressed two seconds in stops the render within
+    a few seconds (bounds far above the 0.9 s and 0.5 s core measures, for a shared machine);
+    then, without Esc, it renders."""
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=9, radius=1.0)
+    ob = bpy.context.active_object
+    assert len(ob.data.polygons) > 1_000_000
+    ob.hypertexture.enabled = True
+    ht = bpy.context.scene.hypertexture
+    ht.width = ht.height = 32
+    ops = fresh.hypertexture_addon.ops
+    original = ops._Job.progress
+    calls, pressed = [], []
+
+    def esc_two_seconds_in(self, fraction, label=None):
+        calls.append(time.perf_counter())
+        if len(calls) == 1:  # Esc, from another thread as the modal handler's is, while the work runs
+            press = threading.Timer(2.0, lambda: (pressed.append(time.perf_counter()), setattr(self, "cancel", True)))
+            press.daemon = True
+            press.start()
+        return original(self, fraction, label)
+    monkeypatch.setattr(ops._Job, "progress", esc_two_seconds_in)
+    assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
+    stopped = time.perf_counter()
+    assert pressed and stopped - pressed[0] < 3.0
+    assert np.diff(calls).max() < 3.0
+    assert "Hypertexture" not in bpy.data.images
+    monkeypatch.setattr(ops._Job, "progress", original)
+    assert bpy.ops.hypertexture.render_image() == {"FINISHED"}
+    img = image_array(bpy.data.images["Hypertexture"])
+    assert img[..., 3].max() > 0.5  # the sphere is there
 
 
 def test_cancel_leaves_scene_and_files_as_they_were(suzanne, fresh, tmp_path, monkeypatch):
