@@ -1,6 +1,6 @@
 """Distance transforms: speed against error, the paper's Table 1/2 columns (and more).
 
-    python bench/distance.py [--volume cthead|cthead-aniso|cthead-scan|headsq|shell|ball|all] [--quick]
+    python bench/distance.py [--volume cthead|cthead-aniso|cthead-scan|headsq|headsq-scan|shell|ball|all] [--quick]
 
 For each method: execution time (best of a few runs in this process), time relative to
 our exact transform and to scipy.ndimage.distance_transform_edt (run here, same input),
@@ -53,7 +53,7 @@ def shell(seed=0):
 
 def volumes(which):
     out = []
-    if which in ("cthead", "cthead-aniso", "all"):
+    if which in ("cthead", "cthead-aniso", "cthead-scan", "all"):
         p = DATA / "unc_cthead_8bit.nhdr"
         if p.exists():
             g = read_nrrd(p)
@@ -67,12 +67,16 @@ def volumes(which):
                             False))
         else:
             print(f"(skipping CThead: {p} not found)")
-    if which in ("headsq", "all"):
+    if which in ("headsq", "headsq-scan", "all"):
         p = DATA / "vtk_headsq.nhdr"
         if p.exists():
             g = read_nrrd(p)
-            out.append(("VTK headsq 64x64x93 (16-bit), f >= 1000, file spacing 1.5:3.2:3.2",
-                        segment(g.values, 1000.0), tuple(g.spacing), False))
+            if which in ("headsq", "all"):
+                out.append(("VTK headsq 64x64x93 (16-bit), f >= 1000, file spacing 1.5:3.2:3.2",
+                            segment(g.values, 1000.0), tuple(g.spacing), False))
+            if which in ("headsq-scan", "all"):
+                out.append(("VTK headsq at a scanner's spacing 1.5:0.957:0.957", segment(g.values, 1000.0),
+                            (1.5, 0.957, 0.957), False))
         else:
             print(f"(skipping headsq: {p} not found)")
     if which in ("shell", "all"):
@@ -179,8 +183,8 @@ def pipelines(mask, spacing, rep):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "cthead-scan", "headsq", "shell", "ball",
-                                                      "all"])
+    ap.add_argument("--volume", default="all", choices=["cthead", "cthead-aniso", "cthead-scan", "headsq",
+                                                      "headsq-scan", "shell", "ball", "all"])
     ap.add_argument("--quick", action="store_true", help="one run per method, no EVDT")
     ap.add_argument("--bands", default="2,4,8", help="band widths in voxels for the banded exact rows")
     args = ap.parse_args()
