@@ -7,10 +7,10 @@ converged one (a sixteenth), then the texture's own settings (a lattice refined 
 meets the medium: ``core.render.march``) and plain marches at coarser steps, with and
 without empty-space skipping. Columns: step / stride (voxels), skipping, jitter, time
 (march only; the distance field is built once per scene and timed apart), the time over a
-plain one-voxel march's,
-adaptive pixels (``march.adaptive``), pixels marched (share), samples evaluated, samples
-skipped, RMSE and max error of RGBA against the reference, and the images' max difference
-between skip and no-skip at the same step (should be ~0). ``--hd`` adds fire and fur on the
+plain one-voxel march's, adaptive pixels (``march.adaptive``), pixels marched (share),
+samples evaluated, samples skipped, RMSE and max error of RGBA against the reference and
+against the converged one, and the images' max difference between skip and no-skip at the
+same step (should be ~0). ``--hd`` adds fire and fur on the
 chess pawn at 1920 x 1080, with adaptive-pixel rows, and the process's peak memory.
 Noise throughput (points per second per octave) is measured first. ``--picture`` also
 renders docs/rendering.md's CThead picture (noise, fire, fractal on the bone surface, default settings).
@@ -83,13 +83,15 @@ def run(name, scene, steps, skips=(False, True), adaptive=(), ref_step=0.25, tru
               f"{np.sqrt(np.mean(e ** 2)):.4f} and a largest error of {np.abs(e).max():.4f}\n")
     else:
         print(f"reference: a plain march at {ref_step:g} voxel, {t_ref:.2f} s ({info['samples']} samples)\n")
-    print("| step / stride (voxels) | skipping | jitter | adaptive pixels | march (s) | × one voxel | pixels marched | "
-          "samples | skipped | RMSE | max error | RMSE, max vs converged | skip vs no-skip max diff |")
+    print("| step / stride (voxels) | skipping | jitter | adaptive pixels | march (s) | × one voxel | "
+          "pixels marched | samples | skipped | RMSE | max error | RMSE, max vs converged | "
+          "skip vs no-skip max diff |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     n = ref.shape[0] * ref.shape[1]
     base = {}
     for _ in range(turns):  # the default against a plain voxel step, taking turns
-        for key, m in (("voxel", march(1.0, 1.0)), ("own", march(None, None)), ("own, jitter", march(None, None, jitter=True))):
+        for key, m in (("voxel", march(1.0, 1.0)), ("own", march(None, None)),
+                       ("own, jitter", march(None, None, jitter=True))):
             img, inf = render(m, field=field)
             if key not in base or inf["march_seconds"] < base[key][1]["march_seconds"]:
                 base[key] = (img, inf)

@@ -267,6 +267,14 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
             done |= (D[:, k] >= 1.0) | (alpha[at] >= lim)
         return done
 
+    def lattice(rows):
+        """The lattice samples of rays ``rows``: (D, rgb, extinction, which show density)."""
+        D, c, ext = _evaluate(sample, (o if shared else o[rows]) + t[rows, None] * d[rows], sigma)
+        stats["samples"] += D.size
+        shows = (D > 0) | (ext > 0)
+        near[rows] = shows
+        return D, c, ext, np.flatnonzero(shows)
+
     def segments(rows, end=None):
         """The segments ending at the lattice samples of rays ``rows``, at the step: their
         r - 1 inner samples, then the lattice sample's own (``end`` = its (D, rgb,
@@ -314,24 +322,14 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
                         continue
         kk[rows] += 1
         if r == 1:  # the lattice is the step: each sample stands for one step
-            p = (o if shared else o[rows]) + t[rows, None] * d[rows]
-            D, c, ext = _evaluate(sample, p, sigma)
-            stats["samples"] += D.size
-            shows = (D > 0) | (ext > 0)
-            near[rows] = shows
-            hit = np.flatnonzero(shows)
+            D, c, ext, hit = lattice(rows)
             at = hit if isinstance(rows, slice) else rows[hit]
             parts = [(at, D[hit, None], c[hit, None], _opacity(D[hit], ext[hit], sub)[:, None])]
         else:  # a segment either of whose ends shows density is sampled at the step
             rows = np.arange(ids.size) if isinstance(rows, slice) else rows
             inside = near[rows]
             lone, rows = rows[~inside], rows[inside]  # rays in the medium: their whole segment at once
-            p = (o if shared else o[lone]) + t[lone, None] * d[lone]
-            D, c, ext = _evaluate(sample, p, sigma)
-            stats["samples"] += D.size
-            shows = (D > 0) | (ext > 0)
-            near[lone] = shows
-            enter = np.flatnonzero(shows)
+            D, c, ext, enter = lattice(lone)
             whole = segments(rows)
             for at, Dk, _, a in whole:
                 near[at] = (Dk[:, -1] > 0) | (a[:, -1] > 0)
