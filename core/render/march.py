@@ -10,9 +10,9 @@ has density is sampled at ``step``, its r = ceil(stride / step) samples at
 mu_0 + (k - 1 + j) * stride + i * stride / r, i = 1..r. Each sample's density D gives an
 opacity over the length it stands for (stride / r), alpha = 1 - exp(-sigma D stride / r),
 composited front to back. Along a refined segment the result is the fine march's own (the
-same points, to rounding, in the same order); what the lattice can miss
-is a feature of density narrower than the stride lying wholly between two empty lattice
-samples (the texture's ``stride`` says how wide a feature it must not miss). A ray stops at
+same points, to rounding, in the same order); what the lattice can miss is a feature of
+density narrower than the stride lying wholly between two empty lattice samples (the
+texture's ``stride`` says how wide a feature it must not miss). A ray stops at
 exit (mu_1), at the inner surface (D = 1: the remaining transmittance takes that surface's
 colour), or when its accumulated opacity reaches 1 - epsilon. Finished rays are dropped
 from the working set after every stride.

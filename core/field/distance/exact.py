@@ -172,11 +172,12 @@ def _two_in_units(sites, sp):
     window may take the second), and are scaled once into world units (one rounding, as
     the float path rounds each pass's result); the last pass then takes float64 envelopes
     on them, as everywhere else."""
-    pair, axes = None, _pass_axes(sites.shape)
-    for order in [axes] + [(a, b, c) for a in (0, 1, 2) for b, c in [sorted({0, 1, 2} - {a})] if (a, b, c) != axes]:
-        pair = integer_weights([sp[order[1]], sp[order[2]]], (sites.shape[order[1]], sites.shape[order[2]]))
+    usual = _pass_axes(sites.shape)
+    orders = [usual] + [(a, *(x for x in range(3) if x != a)) for a in range(3) if a != usual[0]]  # each axis last
+    pair = None
+    for axes in orders:
+        pair = integer_weights([sp[axes[1]], sp[axes[2]]], (sites.shape[axes[1]], sites.shape[axes[2]]))
         if pair is not None:
-            axes = order
             break
     a, b, c = axes
     if pair is None:
