@@ -156,6 +156,45 @@ def test_sampling_off_the_grid_nan_and_infinite_points_and_thin_axes(rng):
     assert np.isclose(s[6], vals[1:3, 0, 2:4].mean())  # the centre of a cell in x and z
 
 
+@pytest.mark.parametrize("shape, spacing", [((9, 11, 13), (1.0, 1.0, 1.0)), ((7, 8, 9), (1.5, 0.957, 0.957)),
+                                            ((4, 1, 6), (2.0, 1.0, 0.5)), ((2, 5, 3), (0.3, 0.7, 0.2))])
+def test_sample_gradient_is_the_seven_separate_lookups(rng, shape, spacing):
+    from core.field.grid import sample_gradient
+    g = Grid(rng.normal(size=shape).astype(np.float32), spacing=spacing, origin=(1.0, -2.0, 0.5))
+    lo, hi = g.bounds()
+    p = lo + (hi - lo) * rng.uniform(-0.1, 1.1, (4000, 3))
+    p[:50] = np.round(p[:50] * 4) / 4  # on cell faces, where a lookup changes cell
+    p[50:60] = lo + (hi - lo) * rng.integers(0, 2, (10, 3))  # the box's corners
+    p[60] = np.nan
+    e = 0.5 * min(spacing)
+    ref = np.stack([np.nan_to_num(g.sample(p + e * np.eye(3)[i]) - g.sample(p - e * np.eye(3)[i])) / (2 * e)
+                    for i in range(3)], axis=1)
+    values, grad = sample_gradient(g, p)
+    plain = g.sample(p)
+    assert np.array_equal(np.isnan(values), np.isnan(plain))
+    np.testing.assert_allclose(values[~np.isnan(plain)], plain[~np.isnan(plain)], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(grad, ref, rtol=0, atol=1e-11 / e)
+
+
+@pytest.mark.parametrize("shape, spacing", [((9, 11, 13), (1.0, 1.0, 1.0)), ((7, 8, 9), (1.5, 0.957, 0.957)),
+                                            ((4, 1, 6), (2.0, 1.0, 0.5))])
+def test_lattice_lookups_are_the_pointwise_ones(rng, shape, spacing):
+    from core.field.grid import lattice_corner, lattice_sample_gradient, sample_gradient
+    g = Grid(rng.normal(size=shape).astype(np.float32), spacing=spacing, origin=(1.0, -2.0, 0.5))
+    lo, hi = g.bounds()
+    axes = [np.sort(np.concatenate([rng.uniform(lo[i] - 1, hi[i] + 1, 17), [lo[i], hi[i]]])) for i in range(3)]
+    z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
+    pts = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    values, grad = lattice_sample_gradient(g, axes)
+    ref_v, ref_g = sample_gradient(g, pts)
+    assert values.shape == x.shape and grad.shape == x.shape + (3,)
+    assert np.array_equal(np.isnan(values).ravel(), np.isnan(ref_v))
+    np.testing.assert_array_equal(values.ravel()[~np.isnan(ref_v)], g.sample(pts)[~np.isnan(ref_v)])
+    np.testing.assert_allclose(grad.reshape(-1, 3), ref_g, rtol=0, atol=1e-11)
+    assert lattice_sample_gradient(g, axes, gradient=False)[1] is None
+    np.testing.assert_array_equal(lattice_corner(g, axes, outside=-7.0).ravel(), g.corner(pts, outside=-7.0))
+
+
 def test_axis_lipschitz_bounds_the_trilinear_slope(rng):
     from core.field.grid import axis_lipschitz
     idx = np.indices((20, 21, 22)).astype(float)

@@ -346,12 +346,16 @@ def blend_weight(s, width):
 def layered_sampler(base, sigma_base, layers):
     """Compose texture samplers over a base: p -> (density, rgb, extinction).
 
-    ``base(p) -> (D, rgb)``; ``layers`` = [(weight(p) -> w in [0, 1], sample, sigma), ...],
+    ``base(p, known) -> (D, rgb)``; ``layers`` = [(weight(p) -> w in [0, 1], sample, sigma), ...],
     applied in order, each over the result so far. A sampler runs only on the points its
     weight reaches (w > 0 for a layer, w < 1 for what lies under it), and points of weight
-    exactly 0 or 1 take the underlying or the layer's values unchanged.
+    exactly 0 or 1 take the underlying or the layer's values unchanged. ``known``: the
+    field's lookups at p (``core.texture.sampler.make_sampler``), handed on at those points.
     """
-    def sample(p):
+    def at(fn, p, known, m):  # samplers that take no lookups are called without
+        return fn(p[m]) if not known else fn(p[m], {k: v[m] for k, v in known.items()})
+
+    def sample(p, known=None):
         n = len(p)
         ws = [weight(p) for weight, _, _ in layers]
         # What is under layer i is hidden where some later layer has weight 1.
@@ -365,12 +369,12 @@ def layered_sampler(base, sigma_base, layers):
         rgb = np.zeros((n, 3))
         ext = np.zeros(n)
         if need.any():
-            D[need], rgb[need] = base(p[need])
+            D[need], rgb[need] = at(base, p, known, need)
             ext[need] = sigma_base * D[need]
         for (_, fn, sig), w, m in zip(layers, ws, needs):
             if not m.any():
                 continue
-            d_l, c_l = fn(p[m])
+            d_l, c_l = at(fn, p, known, m)
             e_l = sig * d_l
             wm = w[m]
             full = wm >= 1

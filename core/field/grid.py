@@ -102,9 +102,9 @@ class Grid:
         """Where world points fall: (inside the box of voxel centres, flat index of the
         lowest corner of each point's cell, the (z, y, x) fractions within it or None).
 
-        Per axis, without gathering the points inside: a point outside (or NaN) is clamped
-        onto the grid, so its corner is a valid index and its fractions finite, and only
-        ``inside`` tells it apart. On the far face a point interpolates inside the last cell.
+        Per axis (``_on_axis``), without gathering the points inside: a point outside (or
+        NaN) is clamped onto the grid, so its corner is a valid index and its fractions
+        finite, and only ``inside`` tells it apart.
         """
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         shape = self.values.shape
@@ -112,17 +112,23 @@ class Grid:
         base = np.zeros(len(p), dtype=np.intp)
         t = [None] * 3
         for g, stride in enumerate(_strides(shape)):  # grid axis g is world axis 2 - g
-            i = (p[:, 2 - g] - self.origin[g]) / self.spacing[g]
-            on = np.fmin(np.fmax(i, 0.0), shape[g] - 1.0)  # NaN -> 0
-            inside &= on == i
-            cell = np.minimum(np.floor(on), max(shape[g] - 2, 0))
-            if fractions:
-                t[g] = on - cell
+            on, cell, t[g] = _on_axis((p[:, 2 - g] - self.origin[g]) / self.spacing[g], shape[g])
+            inside &= on
             cell = cell.astype(np.intp)
             if stride != 1:
                 cell *= stride
             base += cell
         return inside, base, (t if fractions else None)
+
+
+def _on_axis(i, n):
+    """Continuous indices ``i`` along an axis of ``n`` voxels: (whether each lies on the
+    grid, the lowest node of the cell that interpolates it, its fraction there). Indices
+    off the grid (or NaN) are clamped onto it; on the far face a point interpolates
+    inside the last cell."""
+    on = np.fmin(np.fmax(i, 0.0), n - 1.0)  # NaN -> 0
+    cell = np.minimum(np.floor(on), max(n - 2, 0))
+    return on == i, cell, on - cell
 
 
 def _strides(shape):
@@ -133,13 +139,140 @@ def _strides(shape):
 def gradient(grid, points):
     """Central differences of ``grid``'s trilinear field at world points (n, 3), with a step
     of half its smallest spacing; a difference reaching outside the grid counts as 0."""
+    return sample_gradient(grid, points)[1]
+
+
+def _three_nodes(i, delta, n):
+    """One grid axis of ``sample_gradient``: the continuous indices i - delta, i and
+    i + delta (0 < delta <= 1/2) interpolate within three nodes j0, j0 + 1, j0 + 2.
+
+    Returns (j0, the centre's three weights, the weights of (plus - minus), whether i
+    lies on the grid, whether i - delta and i + delta both do). Each weight triple is
+    that sample's own interpolation (``_on_axis``).
+    """
+    (in_m, j0, tm), (in_c, cc, tc), (in_p, cp, tp) = [_on_axis(x, n) for x in (i - delta, i, i + delta)]
+
+    def weights(c, t):  # c is j0 or j0 + 1, as 2 delta <= 1
+        low = c == j0
+        return np.where(low, 1 - t, 0.0), np.where(low, t, 1 - t), np.where(low, 0.0, t)
+    wm, wp = (1 - tm, tm, np.zeros_like(tm)), weights(cp, tp)
+    return j0.astype(np.intp), weights(cc, tc), tuple(b - a for a, b in zip(wm, wp)), in_c, in_m & in_p
+
+
+def sample_gradient(grid, points):
+    """``grid.sample(points)`` and ``gradient(grid, points)`` in one lookup: (values, NaN
+    off the grid; (n, 3) central differences, 0 where one reaches off the grid).
+
+    The seven trilinear samples (p, and p +- e along each axis, e half the smallest
+    spacing) all interpolate the 3 x 3 x 3 voxels from each axis's lowest node (2 e is at
+    most a voxel), so 27 values are read once instead of 56, and each result is that
+    block contracted axis by axis with the samples' weights: equal to the separate
+    lookups up to rounding (about 1e-16 relative).
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    shape = grid.values.shape
     e = 0.5 * float(grid.spacing.min())
-    g = np.empty_like(points)
-    for i in range(3):
-        dp = np.zeros(3)
-        dp[i] = e
-        g[:, i] = np.nan_to_num(grid.sample(points + dp) - grid.sample(points - dp)) / (2 * e)
-    return g
+    axes = [_three_nodes((p[:, 2 - g] - grid.origin[g]) / grid.spacing[g], e / grid.spacing[g], shape[g])
+            for g in range(3)]
+    nodes = [[np.minimum(j0 + k, shape[g] - 1) * st for k in range(3)]
+             for g, ((j0, *_), st) in enumerate(zip(axes, _strides(shape)))]
+    centre = [a[1] for a in axes]
+    slope = [[w / (2 * e) for w in a[2]] for a in axes]
+
+    def dot(terms, w):
+        return terms[0] * w[0] + terms[1] * w[1] + terms[2] * w[2]
+    v = grid.values.reshape(-1)
+    rows_c, rows_d = [], []  # along x: the centre's and the x difference's, per (z, y) node
+    for kz in range(3):
+        for ky in range(3):
+            row = nodes[0][kz] + nodes[1][ky]
+            vals = [v.take(row + nodes[2][kx]) for kx in range(3)]
+            rows_c.append(dot(vals, centre[2]))
+            rows_d.append(dot(vals, slope[2]))
+    planes_c = [dot(rows_c[3 * kz:3 * kz + 3], centre[1]) for kz in range(3)]
+    planes_x = [dot(rows_d[3 * kz:3 * kz + 3], centre[1]) for kz in range(3)]
+    planes_y = [dot(rows_c[3 * kz:3 * kz + 3], slope[1]) for kz in range(3)]
+    on = [a[3] for a in axes]  # (z, y, x)
+    across = [a[4] for a in axes]
+    inside = on[0] & on[1] & on[2]
+    values = np.where(inside, dot(planes_c, centre[0]), np.nan)
+    g = np.empty_like(p)
+    g[:, 0] = np.where(on[0] & on[1] & across[2], dot(planes_x, centre[0]), 0.0)
+    g[:, 1] = np.where(on[0] & across[1] & on[2], dot(planes_y, centre[0]), 0.0)
+    g[:, 2] = np.where(across[0] & on[1] & on[2], dot(planes_c, slope[0]), 0.0)
+    return values.reshape(np.shape(points)[:-1]), g.reshape(np.shape(points))
+
+
+def lattice_corner(grid, axes, outside=np.nan):
+    """``grid.corner`` at every point of the lattice x * y * z, ``axes`` = (x, y, z) world
+    coordinates along each axis: an array (len z, len y, len x). The lowest corner of a
+    point's cell depends on each coordinate alone, so it is found once per coordinate."""
+    shape = grid.values.shape
+    at = []
+    for g in range(3):
+        on, cell, _ = _on_axis((np.asarray(axes[2 - g], dtype=np.float64) - grid.origin[g]) / grid.spacing[g],
+                               shape[g])
+        at.append((on, cell.astype(np.intp)))
+    (oz, cz), (oy, cy), (ox, cx) = at
+    out = grid.values[np.ix_(cz, cy, cx)]
+    inside = oz[:, None, None] & oy[None, :, None] & ox[None, None, :]
+    return np.where(inside, out, outside)
+
+
+def lattice_sample_gradient(grid, axes, gradient=True):
+    """``sample_gradient`` at every point of the lattice x * y * z (``axes`` as in
+    ``lattice_corner``): (values (nz, ny, nx), NaN off the grid; gradient (nz, ny, nx, 3)
+    or None without ``gradient``).
+
+    Trilinear interpolation of an axis-aligned lattice is a product of one-dimensional
+    ones: the voxels are interpolated along x onto the lattice's x, then along y, then z
+    (as ``Grid.sample`` does per point), and each central difference replaces one axis's
+    interpolation by the difference of its two shifted ones. A few operations per lattice
+    point instead of a 27-voxel gather per point; equal to the pointwise lookups up to
+    rounding.
+    """
+    shape = grid.values.shape
+    e = 0.5 * float(grid.spacing.min())
+    shifts = (0.0, -e, e) if gradient else (0.0,)
+    per = []  # per grid axis (z, y, x): for each shift, (on, cell, next node, fraction)
+    for g in range(3):
+        c = np.asarray(axes[2 - g], dtype=np.float64)
+        row = []
+        for dx in shifts:
+            on, cell, t = _on_axis((c + dx - grid.origin[g]) / grid.spacing[g], shape[g])
+            cell = cell.astype(np.intp)
+            row.append((on, cell, np.minimum(cell + 1, shape[g] - 1), t))
+        per.append(row)
+    lo = min(int(r[1].min()) for r in per[0])  # the voxel planes the lattice's z reaches
+    hi = max(int(r[2].max()) for r in per[0]) + 1
+    v = grid.values[lo:hi]
+
+    def lerp(a, axis, which, g):
+        _, cell, nxt, t = per[g][which]
+        if g == 0:
+            cell, nxt = cell - lo, nxt - lo
+        shape_t = [1, 1, 1]
+        shape_t[axis] = -1
+        t = t.reshape(shape_t)
+        return np.take(a, cell, axis=axis) * (1 - t) + np.take(a, nxt, axis=axis) * t
+
+    def diff(a, axis, g):
+        return (lerp(a, axis, 2, g) - lerp(a, axis, 1, g)) / (2 * e)
+    ax_c = lerp(v, 2, 0, 2)
+    plane_c = lerp(ax_c, 1, 0, 1)
+    on = [per[g][0][0] for g in range(3)]
+    inside = on[0][:, None, None] & on[1][None, :, None] & on[2][None, None, :]
+    values = np.where(inside, lerp(plane_c, 0, 0, 0), np.nan)
+    if not gradient:
+        return values, None
+    across = [per[g][1][0] & per[g][2][0] for g in range(3)]
+    z, y, x = [(a[:, None, None], a[None, :, None], a[None, None, :])[i] for i, a in enumerate(on)]
+    za, ya, xa = [(a[:, None, None], a[None, :, None], a[None, None, :])[i] for i, a in enumerate(across)]
+    g = np.empty(values.shape + (3,))
+    g[..., 0] = np.where(z & y & xa, lerp(lerp(diff(v, 2, 2), 1, 0, 1), 0, 0, 0), 0.0)
+    g[..., 1] = np.where(z & ya & x, lerp(diff(ax_c, 1, 1), 0, 0, 0), 0.0)
+    g[..., 2] = np.where(za & y & x, diff(plane_c, 0, 0), 0.0)
+    return values, g
 
 
 def axis_lipschitz(grid, planes=16):

@@ -43,12 +43,13 @@ import numpy as np
 from ..description import objects
 from ..description.schema import validate
 from ..field.build import world_textures
-from ..field.grid import gradient
+from ..field.grid import gradient, lattice_sample_gradient
 from ..field.parallel import available_memory
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
 from ..texture.chain import flow_velocity, is_emissive, keeps_solid, move_bound
 from ..texture.colour import LIGHT_PARAMS
+from ..texture.sampler import reads_at_p
 
 LEAF = 8  # OpenVDB's leaf nodes are 8^3 voxels: a leaf is stored whole once one voxel is active
 CHANNELS = {"density": 1, "color": 3, "emission": 3, "temperature": 1, "velocity": 3}
@@ -67,8 +68,18 @@ class BakeGrid:
     def points(self, k0, k1):
         """World (x, y, z) centres of the voxels in planes k0 <= z index < k1, z-major."""
         nz, ny, nx = self.shape
-        z, y, x = np.meshgrid(np.arange(k0, k1), np.arange(ny), np.arange(nx), indexing="ij")
-        return np.stack([x, y, z], axis=-1).reshape(-1, 3) * self.voxel + np.asarray(self.origin)
+        return self.points_at(k0, np.arange((k1 - k0) * ny * nx))
+
+    def points_at(self, k0, flat):
+        """World (x, y, z) centres of the voxels at z-major ``flat`` indices from plane k0."""
+        _, ny, nx = self.shape
+        idx = (flat % nx, flat // nx % ny, flat // (nx * ny) + k0)
+        return np.stack([i * self.voxel + o for i, o in zip(idx, self.origin)], axis=-1)
+
+    def axes(self, k0, k1):
+        """The world x, y and z of the voxel centres in planes k0 <= z index < k1."""
+        nz, ny, nx = self.shape
+        return [np.arange(a, b) * self.voxel + o for (a, b), o in zip([(0, nx), (0, ny), (k0, k1)], self.origin)]
 
     @property
     def voxels(self):
@@ -168,6 +179,7 @@ class Bake:
     glows: bool  # the grids' light is emitted (fire, or baked lighting): an emission grid
     shade: dict | None = None  # baked lighting shaded on the grid: the scene's light
     velocity: tuple | None = None  # world units per second the texture flows at (None: still)
+    at_p: tuple = ()  # the field's lookups the textures make at the voxels themselves (``reads_at_p``)
 
     @property
     def channels(self):
@@ -198,41 +210,80 @@ def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=Non
     settings = md.s["bake"]
     shade = check(LIGHT_PARAMS, s.get("light") or {}, "light") if glows and all(lit) else None
     v = flow_velocity(world_textures(md.s, md.field.unit)[0])
-    bk = Bake(md, layout(md, settings), emissive, glows, shade, tuple(v.tolist()) if v.any() else None)
+    at_p = tuple(k for k in ("distance", "gradient") if any(k in reads_at_p(t) for t in texs))
+    bk = Bake(md, layout(md, settings), emissive, glows, shade, tuple(v.tolist()) if v.any() else None, at_p)
     check_memory(md, bk.grid, bk.channels, settings, dense)
     return bk
 
 
-def _evaluate(bk, k0, k1, deep, full, chunk):
-    """Planes k0 <= k < k1 of the bake grid, flat: (extinction, rgb, D)."""
+def _evaluate(bk, k0, k1, deep, full, chunk, where=None):
+    """Planes k0 <= k < k1 of the bake grid, flat (z-major): (extinction, rgb, D), at the
+    flat indices ``where`` (all if None) that the skip bound leaves, 0 elsewhere; and the
+    field's gradient on all of them (n, 3) where the textures read it, else None.
+
+    The lookups of the field the textures make at the voxels themselves (``reads_at_p``),
+    and the depth test, are found on the planes' lattice at once (``lattice_sample_gradient``).
+    """
     md, bg = bk.md, bk.grid
-    pts = bg.points(k0, k1)
-    ext, D, rgb = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros((len(pts), 3))
-    live = np.flatnonzero(md.skip(pts) <= 0)
-    if deep > -np.inf:
-        hidden = md.field.grid.sample(pts[live]) <= deep
-        ext[live[hidden]], D[live[hidden]] = full, 1.0
-        live = live[~hidden]
+    axes = bg.axes(k0, k1)
+    n = (k1 - k0) * bg.shape[1] * bg.shape[2]
+    ext, D, rgb = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    open_ = md.skip.lattice(axes).reshape(-1) <= 0
+    live = np.flatnonzero(open_ if where is None else open_[where])
+    if where is not None:
+        live = where[live]
+    known, g = {}, None
+    if bk.at_p or deep > -np.inf:
+        d, g = lattice_sample_gradient(md.field.grid, axes, "gradient" in bk.at_p)
+        d = d.reshape(-1)[live]
+        g = None if g is None else g.reshape(-1, 3)
+        if deep > -np.inf:
+            hidden = d <= deep
+            ext[live[hidden]], D[live[hidden]] = full, 1.0
+            live, d = live[~hidden], d[~hidden]
+        if "distance" in bk.at_p:
+            known["distance"] = d
+        if g is not None:
+            known["gradient"] = g[live]
+    pts = bg.points_at(k0, live)
     for j in range(0, len(live), chunk):
-        sel = live[j:j + chunk]
-        res = md.sample(pts[sel])
+        sel = slice(j, j + chunk)
+        res = md.sample(pts[sel], {k: v[sel] for k, v in known.items()}) if known else md.sample(pts[sel])
         e = res[2] if len(res) > 2 else md.sigma * res[0]
         on = e * bg.voxel > FAINT
-        ext[sel], D[sel], rgb[sel] = np.where(on, e, 0.0), np.where(on, res[0], 0.0), np.where(on[:, None], res[1], 0.0)
-    return ext, rgb, D
+        rows = live[sel]
+        ext[rows], D[rows], rgb[rows] = np.where(on, e, 0.0), np.where(on, res[0], 0.0), np.where(on[:, None], res[1], 0.0)
+    return ext, rgb, D, g
 
 
-def _shade(bk, rgb, grad, pts):
-    """Lambert shading of the albedo ``rgb`` at ``pts`` with the normal -``grad`` (the
-    baked density's gradient); where D is flat (a plateau) the field's own gradient stands
-    in, as in ``render``, and where that vanishes too only ambient light is left."""
+def _gradient_at(block, flat, h):
+    """``np.gradient(block, h)`` (d/dx, d/dy, d/dz) at the z-major ``flat`` indices only:
+    central differences inside, one-sided at the block's faces, 0 along an axis of one."""
+    idx = np.unravel_index(flat, block.shape)
+    strides = (block.shape[1] * block.shape[2], block.shape[2], 1)
+    v = block.reshape(-1)
+    g = np.zeros((len(flat), 3))
+    for ax in range(3):
+        n = block.shape[ax]
+        if n == 1:
+            continue
+        lo, hi = np.maximum(idx[ax] - 1, 0), np.minimum(idx[ax] + 1, n - 1)
+        g[:, 2 - ax] = (v[flat + (hi - idx[ax]) * strides[ax]] - v[flat - (idx[ax] - lo) * strides[ax]]) / ((hi - lo) * h)
+    return g
+
+
+def _shade(bk, rgb, grad, field_gradient):
+    """Lambert shading of the albedo ``rgb`` with the normal -``grad`` (the baked density's
+    gradient); where D is flat (a plateau) the field's own gradient stands in
+    (``field_gradient(flat)``, at those voxels), as in ``render``, and where that vanishes
+    too only ambient light is left."""
     light = bk.shade
     ldir = np.asarray(light["direction"], dtype=np.float64)
     ldir = ldir / np.linalg.norm(ldir)
     g = -grad
     flat = np.linalg.norm(g, axis=1) <= 1e-12
     if flat.any():
-        g[flat] = gradient(bk.md.field.grid, pts[flat])
+        g[flat] = field_gradient(flat)
     nrm = np.linalg.norm(g, axis=1, keepdims=True)
     n = np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)
     lam = np.clip(n @ ldir, 0.0, 1.0)
@@ -242,28 +293,33 @@ def _shade(bk, rgb, grad, pts):
 def _slab(bk, k0, deep, full, chunk):
     """One slab of ``LEAF`` planes from k0: {channel: float32 array (k, ny, nx[, 3])}.
 
-    Shaded on the grid (``Bake.shade``), it is evaluated with a plane more on each side,
-    for central differences of D across its faces.
+    Shaded on the grid (``Bake.shade``), the baked density's central differences at its
+    faces read the planes beyond them: those are evaluated only next to the voxels that
+    hold density, since only those are shaded.
     """
     bg = bk.grid
     nz, ny, nx = bg.shape
     k1 = min(k0 + LEAF, nz)
-    a, b = (max(k0 - 1, 0), min(k1 + 1, nz)) if bk.shade is not None else (k0, k1)
-    ext, rgb, D = _evaluate(bk, a, b, deep, full, chunk)
-    core = slice((k0 - a) * ny * nx, (k1 - a) * ny * nx)
-    rgb_c = rgb[core]
+    plane = ny * nx
+    ext, rgb, D, lattice = _evaluate(bk, k0, k1, deep, full, chunk)
     if bk.shade is not None:
-        block = D.reshape(b - a, ny, nx)
-        grads = [np.gradient(block, bg.voxel, axis=ax) if block.shape[ax] > 1 else np.zeros_like(block)
-                 for ax in (2, 1, 0)]  # d/dx, d/dy, d/dz
-        grad = np.stack(grads, axis=-1).reshape(-1, 3)[core]
-        on = ext[core] > 0
-        rgb_c = rgb_c.copy()
-        rgb_c[on] = _shade(bk, rgb_c[on], grad[on], bg.points(k0, k1)[on])
-    ext, D = ext[core], D[core]
-    out = {"density": ext, "color": rgb_c}
+        on = np.flatnonzero(ext > 0)
+
+        def beyond(k, at):  # plane k's D where the shaded voxels next to it read it
+            d = np.zeros(plane)
+            d[at] = _evaluate(bk, k, k + 1, deep, full, chunk, at)[2][at]
+            return d
+        below = on[on < plane] if k0 > 0 else on[:0]
+        above = on[on >= (k1 - k0 - 1) * plane] - (k1 - k0 - 1) * plane if k1 < nz else on[:0]
+        parts = ([beyond(k0 - 1, below)] if len(below) else []) + [D] + ([beyond(k1, above)] if len(above) else [])
+        grad = _gradient_at(np.concatenate(parts).reshape(-1, ny, nx), on + plane * (len(below) > 0), bg.voxel)
+
+        def field_gradient(flat):
+            return lattice[on[flat]] if lattice is not None else gradient(bk.md.field.grid, bg.points_at(k0, on[flat]))
+        rgb[on] = _shade(bk, rgb[on], grad, field_gradient)
+    out = {"density": ext, "color": rgb}
     if bk.glows:
-        out["emission"] = rgb_c * ext[:, None]
+        out["emission"] = rgb * ext[:, None]
     if bk.emissive:
         out["temperature"] = D
     if bk.velocity is not None:

@@ -23,20 +23,47 @@ def check_voxel(bg):
                          f"unit scale), or set a Bake Voxel Size of at least {MIN_VOXEL:g}")
 
 
+def _nonzero_box(arr):
+    """The smallest (z, y, x) box of ``arr`` (k, ny, nx[, 3]) holding all its non-zero
+    voxels, as slices, or None when it has none."""
+    hit = arr != 0 if arr.ndim == 3 else (arr[..., 0] != 0) | (arr[..., 1] != 0) | (arr[..., 2] != 0)
+    box = []
+    for ax in range(3):
+        along = np.flatnonzero(hit.any(axis=tuple(a for a in range(3) if a != ax)))
+        if not len(along):
+            return None
+        box.append(slice(int(along[0]), int(along[-1]) + 1))
+    return tuple(box)
+
+
+def _vdb_order(arr):
+    """Core's (z, y, x[, 3]) array as VDB's (x, y, z[, 3]), contiguous float32. A vector
+    is moved as one 12-byte item, which copies faster than three floats apart."""
+    arr = np.asarray(arr, dtype=np.float32)
+    if arr.ndim == 3:
+        return np.ascontiguousarray(arr.transpose(2, 1, 0))
+    items = np.ascontiguousarray(arr).view(np.dtype((np.void, 12))).reshape(arr.shape[:3])
+    out = np.ascontiguousarray(items.transpose(2, 1, 0))
+    return out.view(np.float32).reshape(out.shape + (3,))
+
+
 def write(vdb, path, bg, parts):
     """Write the slabs ``parts`` ((k0, {name: array (k, ny, nx[, 3])}), ``core.output.bake.slabs``)
     of the ``BakeGrid`` ``bg`` to ``path``; returns {name: active voxels}.
 
-    Each slab is copied in at z index k0 with tolerance 0 (the default), so only voxels
-    that hold something are active and constant blocks (the hidden core) become tiles.
+    Each slab's box of non-zero voxels is copied in at its place with tolerance 0 (the
+    default), so only voxels that hold something are active and constant blocks (the
+    hidden core) become tiles.
     """
     grids = {}
     for k0, part in parts:
         for name, arr in part.items():
             if name not in grids:
                 grids[name] = vdb.Vec3SGrid() if arr.ndim == 4 else vdb.FloatGrid()
-            axes = (2, 1, 0, 3) if arr.ndim == 4 else (2, 1, 0)  # core's (z, y, x) -> VDB's (x, y, z)
-            grids[name].copyFromArray(np.ascontiguousarray(arr.transpose(axes), dtype=np.float32), (0, 0, k0))
+            box = _nonzero_box(arr)
+            if box is not None:
+                z, y, x = (b.start for b in box)
+                grids[name].copyFromArray(_vdb_order(arr[box]), (x, y, k0 + z))
     for name, g in grids.items():
         tr = vdb.createLinearTransform(voxelSize=bg.voxel)
         tr.postTranslate(list(bg.origin))  # voxel (0, 0, 0)'s centre

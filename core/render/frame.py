@@ -15,7 +15,8 @@ from ..description import animation, control, objects
 from ..description.schema import validate
 from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
 from ..field.cache import FieldCache, fingerprint
-from ..field.grid import Grid, axis_lipschitz, gradient as field_gradient, swept_minimum
+from ..field.grid import (Grid, axis_lipschitz, gradient as field_gradient, lattice_corner, sample_gradient,
+                          swept_minimum)
 from ..field.parallel import available_memory
 from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
@@ -99,12 +100,26 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
             c = np.nextafter(c, np.float32(np.inf))
         return Grid(np.nextafter(G.values - c, np.float32(-np.inf)), G.spacing, G.origin)
 
-    def skip(p):
+    def grid_of_bound():
         with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
             if (key, below) not in field.memo:
                 field.memo[(key, below)] = bound()
-        return field.memo[(key, below)].corner(p, outside=0.0)
-    return skip
+        return field.memo[(key, below)]
+    return SkipBound(grid_of_bound)
+
+
+class SkipBound:
+    """``_skip``'s bound: ``skip(points)``, or ``skip.lattice((x, y, z))`` on every point of
+    an axis-aligned lattice at once (a bake's planes); 0 off the field's grid."""
+
+    def __init__(self, grid):
+        self._grid = grid
+
+    def __call__(self, p):
+        return self._grid().corner(p, outside=0.0)
+
+    def lattice(self, axes):
+        return lattice_corner(self._grid(), axes, outside=0.0)
 
 
 FIELD_SHARE = 0.3  # of a run's progress bar, when it builds its distance field
@@ -153,6 +168,9 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
     def gradient(p):
         return field_gradient(grid, p)
 
+    def distance_gradient(p):
+        return sample_gradient(grid, p)
+
     seed = int(s.get("seed", 0))
     light = light if light is not None else s.get("light")
     normal_step = 0.5 * h if (light or {}).get("normals", "density") == "density" else None
@@ -165,7 +183,8 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
         lip = field.memo["lipschitz"]
 
     def sampler(t, lip=lip):
-        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip, s["time"])
+        return make_sampler(t, grid.sample, gradient, r_inner, r_outer, light, seed, normal_step, lip, s["time"],
+                            distance_gradient)
 
     def sigma(t):
         return t["opacity"] / (r_outer - r_inner)

@@ -16,6 +16,8 @@ scale to world units), its stage, its evaluation and what it means for the rende
 * ``split(st, q, ctx, first)``, for a position step: the step in two parts (see
   ``_warp_split``), so a sampler can drop points the rest cannot bring into the object.
   ``keeps_zero``, for a density step: D = 0 stays 0 (then such a drop is exact).
+  ``gradient``: it reads ``ctx.gradient`` at p (the sampler then looks the distance and
+  the gradient up together, and a bake finds them on its lattice).
 
 ``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
 chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
@@ -57,6 +59,7 @@ class Op:
     solid: object = lambda st: True
     split: object = None
     keeps_zero: bool = False
+    gradient: bool = False  # it reads the field's gradient at p (``ctx.gradient``: fur's normals)
     doc: str = ""
     shared: tuple = field(default=())  # parameters a preset override sets on every such step
 
@@ -254,39 +257,74 @@ def fur_reach(st):
 FUR_CUT = 4.0
 
 
+def _fur_roots(base, lam, seed):
+    """The roots of the 2 x 2 x 2 cells from each ``base`` cell, relative to the least
+    corner ``lo * lam`` of the cells (``lo`` = ``base.min(axis=0)``): a list of 8 (x, y, z)
+    column triples, one per corner.
+
+    Each cell's root is its corner plus ``hash01`` of the cell, in units of ``lam``.
+    Points close together share their cells, so when the box of cells is no bigger than
+    the points are many each cell is hashed once and the corners gather from that table.
+    """
+    lo = base.min(axis=0)
+    dims = base.max(axis=0) - lo + 2
+    local = base - lo
+    if np.prod(dims.astype(np.float64)) <= max(len(base), 4096):
+        cells = np.stack(np.meshgrid(*[np.arange(k) for k in dims], indexing="ij"), axis=-1).reshape(-1, 3)
+        table = (cells + hash01(cells + lo, seed)) * lam
+        cols = [np.ascontiguousarray(table[:, i]) for i in range(3)]
+        flat = (local[:, 0] * dims[1] + local[:, 1]) * dims[2] + local[:, 2]
+        return [[c.take(flat + (a * dims[1] + b) * dims[2] + e) for c in cols] for a, b, e in np.ndindex(2, 2, 2)]
+    roots = [(local + corner + hash01(local + corner + lo, seed)) * lam for corner in np.ndindex(2, 2, 2)]
+    return [[r[:, i] for i in range(3)] for r in roots]
+
+
 def _fur(st, D, ctx):
     """Filaments grown along the normal from random surface roots.
 
-    Roots: one random point per cell of a lattice of pitch ``spacing`` (the 8 cells around
-    the point's foot on the surface are searched), projected onto the tangent plane there.
-    A filament rises along the normal n; with ``curl`` it winds round its root (radius
-    growing with height h, ``curl`` turns per unit length). Density is a Gaussian of the
-    distance to the filament axis (``radius``), cut at ``FUR_CUT`` radii and tapering to 0
-    at ``length``.
+    Roots: one random point R per cell of a lattice of pitch ``spacing`` (the 8 cells
+    around the point's foot p - h n on the surface are searched), projected onto the
+    tangent plane there. A filament rises along the normal n; with ``curl`` it winds round
+    its root (an offset w in the tangent plane, radius growing with height h, ``curl``
+    turns per unit length). Density is a Gaussian of the distance to the filament axis
+    (``radius``), cut at ``FUR_CUT`` radii and tapering to 0 at ``length``.
+
+    The axis point at height h is R - ((R - p) . n) n + w, so the squared distance to it
+    is |v|^2 - (v . n)^2 with v = p - w - R: the tangential distance, in one pass per root.
     """
     p, seed = ctx.p, ctx.seed
+    if not len(p):
+        return D
     lam, L, rho, curl = st["spacing"], st["length"], st["radius"], st["curl"]
     grad = ctx.gradient(p)
-    n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
+    scale = 1.0 / np.maximum(np.sqrt(np.einsum("ij,ij->i", grad, grad)), 1e-12)
+    n = [grad[:, i] * scale for i in range(3)]
     h = np.clip(np.nan_to_num(ctx.distance(p), nan=L), 0.0, None)
-    foot = p - h[:, None] * n
-    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
-    t2 = np.cross(n, t1)
+    # t1 = n x (x, or y where n is near x), normalised; t2 = n x t1
+    near_x = np.abs(n[0]) >= 0.9
+    zero = np.zeros(len(p))
+    t1 = [np.where(near_x, -n[2], zero), np.where(near_x, zero, n[2]), np.where(near_x, n[0], -n[1])]
+    scale = 1.0 / np.maximum(np.sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]), 1e-12)
+    t1 = [c * scale for c in t1]
+    t2 = [n[1] * t1[2] - n[2] * t1[1], n[2] * t1[0] - n[0] * t1[2], n[0] * t1[1] - n[1] * t1[0]]
     ang = 2 * np.pi * curl * h
-    wind = (0.5 * lam * np.minimum(h / L, 1.0))[:, None] * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
-    base = np.floor(foot / lam - 0.5).astype(np.int64)
+    wind = 0.5 * lam * np.minimum(h / L, 1.0)
+    wc, ws = wind * np.cos(ang), wind * np.sin(ang)
+    base = np.stack([np.floor((p[:, i] - h * n[i]) / lam - 0.5) for i in range(3)], axis=1).astype(np.int64)
+    corners = _fur_roots(base, lam, seed)
+    lo = base.min(axis=0) * lam  # roots are relative to it, so no large coordinates cancel
+    v = [p[:, i] - lo[i] - (wc * t1[i] + ws * t2[i]) for i in range(3)]
+    vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
     best = np.full(len(p), np.inf)
-    for corner in np.ndindex(2, 2, 2):
-        cell = base + np.array(corner)
-        root = (cell + hash01(cell, seed)) * lam
-        root -= np.einsum("ij,ij->i", root - foot, n)[:, None] * n  # onto the tangent plane
-        axis = root + h[:, None] * n + wind
-        best = np.minimum(best, np.einsum("ij,ij->i", p - axis, p - axis))
+    for r in corners:
+        a, b, c = v[0] - r[0], v[1] - r[1], v[2] - r[2]
+        along = vn - (r[0] * n[0] + r[1] * n[1] + r[2] * n[2])
+        np.minimum(best, a * a + b * b + c * c - along * along, out=best)
     taper = np.clip(1.0 - h / L, 0.0, 1.0)
-    near = best < (FUR_CUT * rho) ** 2
-    strand = np.where(near, np.exp(-best / (rho * rho)), 0.0)
-    return np.maximum(D, strand * taper)
+    near = np.flatnonzero(best < (FUR_CUT * rho) ** 2)
+    strand = np.zeros(len(p))
+    strand[near] = np.exp(-np.maximum(best[near], 0.0) / (rho * rho)) * taper[near]
+    return np.maximum(D, strand)
 
 
 register(Op("fur", {
@@ -294,5 +332,5 @@ register(Op("fur", {
     "length": Param(0.1, 1e-6, 10, world="length", doc="fur filament length, texture units", soft=(1e-6, 1)),
     "radius": Param(0.006, 1e-7, 10, world="length", doc="fur filament radius, texture units", soft=(1e-7, 0.1)),
     "curl": Param(0.0, -1e3, 1e3, world="inverse", doc="fur turns per texture unit of length", soft=(-50, 50)),
-}, "density", _fur, bound=fur_reach, exact=fur_reach, finest=lambda st: st["radius"],
+}, "density", _fur, bound=fur_reach, exact=fur_reach, finest=lambda st: st["radius"], gradient=True,
     shared=("spacing", "length", "radius", "curl"), doc="curled fur, Fig. 4e"))

@@ -18,14 +18,21 @@ from .soft import soft_object
 
 class _Lookups:
     """The field's distance and gradient at one array of points, each looked up once: the
-    soft object, fur and shading all read them there. Other points are looked up afresh."""
+    soft object, fur and shading all read them there. Other points are looked up afresh.
+    ``known``: values at p the caller has (a bake's, found on its lattice at once). With
+    ``both`` (points -> (distance, gradient) in one lookup), the first lookup at p fetches
+    both."""
 
-    def __init__(self, p, distance, gradient):
-        self.p, self._fns, self._got = p, {"distance": distance, "gradient": gradient}, {}
+    def __init__(self, p, distance, gradient, both=None, known=None):
+        self.p, self._fns, self._both = p, {"distance": distance, "gradient": gradient}, both
+        self._got = dict(known) if known else {}
 
     def _at_p(self, key):
         if key not in self._got:
-            self._got[key] = self._fns[key](self.p)
+            if self._both is not None and not self._got:
+                self._got["distance"], self._got["gradient"] = self._both(self.p)
+            else:
+                self._got[key] = self._fns[key](self.p)
         return self._got[key]
 
     def distance(self, x):
@@ -58,6 +65,16 @@ def _finish_reachable(parts, look, lip, r_outer):
     return q, d
 
 
+def reads_at_p(tex):
+    """The lookups of the field at the sample points themselves that a texture's sampler
+    makes: "distance" when no position step moves them (the soft object reads it there),
+    "gradient" when a density step reads the normal (``Op.gradient``: fur)."""
+    chain = tex["chain"]
+    return tuple(key for key, needed in (
+        ("distance", not any(OPS[st["op"]].stage == "position" for st in chain)),
+        ("gradient", any(OPS[st["op"]].gradient for st in chain))) if needed)
+
+
 def splits(tex):
     """Whether ``make_sampler`` can split the texture's last move (see there): its last
     position step offers ``split`` and every density step keeps D = 0."""
@@ -68,12 +85,15 @@ def splits(tex):
 
 
 def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, normal_step=None, lipschitz=None,
-                 time=0.0):
+                 time=0.0, distance_gradient=None):
     """The sample function for ``march``: p -> (density, shaded rgb), for a checked texture
     at ``time`` (scene seconds: what flowing and evolving steps read).
 
     ``distance(points)`` gives the object's signed distance (NaN outside its grid);
-    ``gradient(points)`` its gradient. ``lipschitz``, if given, bounds how fast
+    ``gradient(points)`` its gradient; ``distance_gradient(points)``, if given, both in one
+    lookup, for textures that read both at every sample (fur). The sample function takes
+    ``known``, a dict of the lookups at p (``reads_at_p``) where the caller has them.
+    ``lipschitz``, if given, bounds how fast
     ``distance`` changes along each world axis (x, y, z): |d(q + t e_i) - d(q)| <= L_i |t|.
     Then a chain whose last position step can be split (a turbulence or fractal warp,
     ``SPLIT_OCTAVES`` octaves first) and whose density steps keep D = 0 drops every point
@@ -99,9 +119,10 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
     shapes = [st for st in chain if OPS[st["op"]].stage == "density"]
     last = len(moves) - 1 if lipschitz is not None and splits(tex) else None  # the move split, if any
     lip = None if lipschitz is None else np.asarray(lipschitz, dtype=np.float64)
+    both = distance_gradient if "gradient" in reads_at_p(tex) else None
 
-    def density(p):
-        look = _Lookups(p, distance, gradient)
+    def density(p, known=None):
+        look = _Lookups(p, distance, gradient, both, known)
         q, d = p, None
         for n_move, (i, st) in enumerate(moves):
             ctx = SimpleNamespace(seed=seed, index=i, time=time)
@@ -131,8 +152,8 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         nrm = np.linalg.norm(g, axis=1, keepdims=True)
         return np.where(nrm > 1e-12, g / np.where(nrm > 1e-12, nrm, 1.0), 0.0)  # plateaus: no NaN
 
-    def sample(p):
-        D, q, look = density(p)
+    def sample(p, known=None):
+        D, q, look = density(p, known)
         # Only samples with density show: colour (and normals, three evaluations more) there.
         rgb = np.zeros((len(p), 3))
         seen = D > 0
