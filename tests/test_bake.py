@@ -1,6 +1,8 @@
 """core.output.bake: the volume for OpenVDB is the sampler at its voxel centres, empty where it
 skips, full where light cannot reach, and a volume renderer integrating it (emission and
 extinction per unit length) sees what ``render`` draws."""
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import raw_ball
@@ -80,6 +82,52 @@ def test_baked_lighting_shades_as_render_does(preset):
     soft = (D > 0.05) & (D < 0.95) & (grids["density"].ravel() > 0)
     assert soft.sum() > 1000
     assert np.abs(grids["color"].reshape(-1, 3)[soft] - rgb[soft]).mean() < 0.04
+
+
+@pytest.mark.parametrize("case", ["fur", "layers-lit"])
+def test_baked_shading_is_the_whole_grids_central_differences(case):
+    """A slab reads the planes beyond its faces only beside the voxels it shades, and the
+    field's lookups at the voxels come from the planes' lattice: the colours are those of
+    the sampler at every voxel, shaded with np.gradient of the whole baked density."""
+    from core.output.bake import _evaluate, _shade
+    from core.field.grid import gradient
+    scene = CASES["fur"] if case == "fur" else {
+        **SMALL, "texture": {"preset": "noise"},
+        "layers": [{"texture": {"preset": "fur"}, "clip": {"type": "plane", "normal": [0, 0, 1], "offset": 0.0}}],
+        "bake": {"voxel_size": 0.03}}
+    bk = prepare(scene)
+    assert bk.shade is not None and "gradient" in bk.at_p
+    bg = bk.grid
+    nz, ny, nx = bg.shape
+    deep, full = hidden_below(bk.md)
+    got = dict(slabs(bk))
+    density = np.concatenate([got[k]["density"] for k in sorted(got)])
+    color = np.concatenate([got[k]["color"] for k in sorted(got)])
+    pts = bg.points(0, nz)
+    pointwise = dataclasses.replace(bk, at_p=())  # the sampler's own lookups, not the lattice's
+    ext, rgb, D, _ = _evaluate(pointwise, 0, nz, deep, full, 1 << 16)  # every plane at once: no halo
+    D = D.reshape(nz, ny, nx)
+    np.testing.assert_allclose(density.ravel(), ext, rtol=1e-6, atol=1e-6)
+    on = np.flatnonzero(ext > 0)
+    grad = np.stack([np.gradient(D, bg.voxel, axis=a) for a in (2, 1, 0)], axis=-1).reshape(-1, 3)[on]
+    ref = _shade(bk, rgb[on], grad, lambda flat: gradient(bk.md.field.grid, pts[on[flat]]))
+    assert len(on) > 1000
+    np.testing.assert_allclose(color.reshape(-1, 3)[on], ref, rtol=1e-5, atol=1e-6)
+
+
+def test_vdb_slabs_are_copied_as_their_non_zero_box_in_vdbs_axis_order(rng):
+    from core.output.vdb import _nonzero_box, _vdb_order
+    a = np.zeros((8, 9, 10, 3), np.float32)
+    a[2:5, 3, 4:9] = rng.random((3, 5, 3))
+    a[3, 3, 5] = 0.0  # a zero inside the box stays in it
+    box = _nonzero_box(a)
+    assert box == (slice(2, 5), slice(3, 4), slice(4, 9))
+    assert _nonzero_box(np.zeros((4, 4, 4), np.float32)) is None
+    for arr in (a, a[..., 0]):
+        out = _vdb_order(arr[box])
+        axes = (2, 1, 0, 3) if arr.ndim == 4 else (2, 1, 0)
+        assert out.flags.c_contiguous and out.dtype == np.float32
+        assert np.array_equal(out, arr[box].transpose(axes))
 
 
 def test_hidden_voxels_lie_deeper_than_the_hidden_depth():

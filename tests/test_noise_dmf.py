@@ -229,3 +229,53 @@ def test_fur_is_zero_between_its_filaments_and_the_cut_changes_nothing_visible(r
     whole, _ = _sphere_sampler(chain, None)(p)
     assert (cut == 0).mean() > 0.8 and (whole > 0).mean() > 0.99
     assert np.abs(cut - whole).max() <= bound
+
+
+def _fur_as_built(st, p, grad, dist, seed):
+    """Fur's density by construction, corner by corner: each root projected onto the
+    tangent plane at the point's foot, the filament's axis raised along the normal and
+    wound round it, the Gaussian of the distance to that axis point."""
+    from core.texture.noise import hash01
+    from core.texture.operations import FUR_CUT
+    lam, L, rho, curl = st["spacing"], st["length"], st["radius"], st["curl"]
+    n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
+    h = np.clip(np.nan_to_num(dist, nan=L), 0.0, None)
+    foot = p - h[:, None] * n
+    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
+    t2 = np.cross(n, t1)
+    ang = 2 * np.pi * curl * h
+    wind = (0.5 * lam * np.minimum(h / L, 1.0))[:, None] * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
+    base = np.floor(foot / lam - 0.5).astype(np.int64)
+    best = np.full(len(p), np.inf)
+    for corner in np.ndindex(2, 2, 2):
+        cell = base + np.array(corner)
+        root = (cell + hash01(cell, seed)) * lam
+        root -= np.einsum("ij,ij->i", root - foot, n)[:, None] * n
+        axis = root + h[:, None] * n + wind
+        best = np.minimum(best, np.einsum("ij,ij->i", p - axis, p - axis))
+    strand = np.where(best < (FUR_CUT * rho) ** 2, np.exp(-best / (rho * rho)), 0.0)
+    return strand * np.clip(1.0 - h / L, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("centre, spacing, curl", [(0.0, 0.3, 0.0), (0.0, 0.3, 2.0), (1e3, 0.3, 1.0),
+                                                   (0.0, 0.004, 1.0)])
+def test_fur_is_the_distance_to_each_filament_axis_as_built(rng, centre, spacing, curl):
+    """Fur's tangential-distance form, its hashed-cell table (and, with a spacing so small
+    that the cells outnumber the points, its cell-by-cell path), far from the origin too."""
+    from types import SimpleNamespace
+    from core.texture.operations import OPS
+    st = {"spacing": spacing, "length": 0.5, "radius": spacing / 20, "curl": curl}
+    v = rng.normal(size=(20000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    p = centre + v * (2.0 + rng.uniform(-0.1, 0.6, len(v)))[:, None]
+    dist = np.linalg.norm(p - centre, axis=1) - 2.0
+    grad = (p - centre) / np.linalg.norm(p - centre, axis=1, keepdims=True)
+    grad[:10] = 0.0  # no normal: roots stay where they are
+    ctx = SimpleNamespace(p=p, seed=5, distance=lambda q: dist, gradient=lambda q: grad)
+    got = OPS["fur"].evaluate(st, np.zeros(len(p)), ctx)
+    ref = _fur_as_built(st, p, grad, dist, 5)
+    assert (ref > 1e-3).sum() > 100
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-9)  # rounding: |v|^2 - (v . n)^2 against the projections
+    empty = SimpleNamespace(p=p[:0], seed=5, distance=lambda q: dist[:0], gradient=lambda q: grad[:0])
+    assert OPS["fur"].evaluate(st, np.zeros(0), empty).shape == (0,)

@@ -85,7 +85,9 @@ def mixed(media, boxes):
 
 def mixed_skip(media, boxes):
     """The skip bound of media together: the least of each one's (its own bound inside its
-    box; outside, the distance to the box, where it cannot be non-zero)."""
+    box; outside, the distance to the box, where it cannot be non-zero). The least of
+    bounds that grow no faster than distance plus their ``slack`` grows no faster than
+    distance plus the largest."""
     def skip(p):
         out = np.full(len(p), np.inf)
         for md, (lo, hi) in zip(media, boxes):
@@ -95,6 +97,9 @@ def mixed_skip(media, boxes):
                 gap[inside] = md.skip(p[inside])
             out = np.minimum(out, gap)
         return out
+    slacks = [getattr(md.skip, "slack", None) for md in media]
+    if None not in slacks:
+        skip.slack = max(slacks)
     return skip
 
 

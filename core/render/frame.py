@@ -105,15 +105,17 @@ def _skip(field, boxes, r_outer, reach_out=0.0):
             if (key, below) not in field.memo:
                 field.memo[(key, below)] = bound()
         return field.memo[(key, below)]
-    return SkipBound(grid_of_bound)
+    return SkipBound(grid_of_bound, slack)
 
 
 class SkipBound:
     """``_skip``'s bound: ``skip(points)``, or ``skip.lattice((x, y, z))`` on every point of
-    an axis-aligned lattice at once (a bake's planes); 0 off the field's grid."""
+    an axis-aligned lattice at once (a bake's planes); 0 off the field's grid. Read at its
+    cell's lowest corner, it changes between two points by at most their distance plus
+    ``slack``, a cell's diagonal (the march asks it no more often than that allows a jump)."""
 
-    def __init__(self, grid):
-        self._grid = grid
+    def __init__(self, grid, slack):
+        self._grid, self.slack = grid, slack
 
     def __call__(self, p):
         return self._grid().corner(p, outside=0.0)

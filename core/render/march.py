@@ -20,7 +20,10 @@ from the working set after every stride.
 Empty-space skipping (Hart 1996, sphere tracing): the caller may give ``skip(p)``, a lower
 bound on the distance from p to anywhere D can be non-zero. A ray then jumps a whole number
 of strides that fit in that distance, so it lands on the same lattice as plain marching and
-the image is identical, with far fewer density evaluations.
+the image is identical, with far fewer density evaluations. A bound that says how fast it
+can grow (``skip.slack``: it changes by at most |p - p'| + slack) is not asked again until
+it could allow a jump: a ray deep in the region where the texture might show density
+(within a warp's reach of the surface) asks once per several strides, not at every one.
 """
 from __future__ import annotations
 
@@ -234,13 +237,15 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
     o = origins[:1] if shared else origins[ids]
     d, tn, tf, jj = dirs[ids], t_near[ids], t_far[ids], j[ids]
     kk = np.zeros(ids.size)  # lattice sample index along each ray
+    wake = np.zeros(ids.size)  # the index from which the skip bound could allow a jump
+    slack = getattr(skip, "slack", None)
     near = np.zeros(ids.size, dtype=bool)  # its last lattice sample had density
     rgb, alpha = np.zeros((ids.size, 3)), np.zeros(ids.size)
     lim = 1.0 - epsilon
     total = max(ids.size, 1)
 
     def leave(gone):  # rays at packed positions ``gone`` (ascending) are done: write them out
-        nonlocal ids, o, d, tn, tf, jj, kk, near, rgb, alpha, t
+        nonlocal ids, o, d, tn, tf, jj, kk, wake, near, rgb, alpha, t
         out[ids[gone], :3] = rgb[gone]
         out[ids[gone], 3] = alpha[gone]
         # Rays are independent, so their order does not matter: the staying rays at the end
@@ -249,10 +254,10 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         tail = np.ones(gone.size, dtype=bool)
         tail[gone[gone >= m] - m] = False
         holes, fill = gone[gone < m], m + np.flatnonzero(tail)
-        packed = [ids, d, tn, tf, jj, kk, near, rgb, alpha, t] + ([] if shared else [o])
+        packed = [ids, d, tn, tf, jj, kk, wake, near, rgb, alpha, t] + ([] if shared else [o])
         for a in packed:
             a[holes] = a[fill]
-        ids, d, tn, tf, jj, kk, near, rgb, alpha, t = (a[:m] for a in packed[:10])
+        ids, d, tn, tf, jj, kk, wake, near, rgb, alpha, t = (a[:m] for a in packed[:11])
         if not shared:
             o = o[:m]
 
@@ -308,10 +313,13 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
                 break
         rows = slice(None)  # the rays sampled this round
         if skip is not None:
-            ask = np.flatnonzero(~near)
+            ask = np.flatnonzero(~near & (kk >= wake))
             if ask.size:
-                jump = np.floor(skip((o if shared else o[ask]) + t[ask, None] * d[ask]) / stride)
+                gap = skip((o if shared else o[ask]) + t[ask, None] * d[ask])
+                jump = np.floor(gap / stride)
                 far = jump >= 1
+                if slack is not None:  # m strides on, the bound is at most gap + m stride + slack
+                    wake[ask] = kk[ask] + np.maximum(1.0, np.ceil((stride - gap - slack) / stride))
                 if far.any():  # these rays move on whole strides and are sampled next round
                     kk[ask[far]] += jump[far]
                     stats["skipped"] += int(jump[far].sum())
