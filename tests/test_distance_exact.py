@@ -192,6 +192,43 @@ def test_window_pass_is_the_min_over_the_whole_line(rng, axis, sparse_below, che
         assert np.array_equal(f, before)  # the pilot works on its own copy
 
 
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+@pytest.mark.parametrize("w2", [2.25, (1.5 / 0.957) ** 2, np.pi])
+def test_a_float64_window_is_the_least_float64_candidate(rng, axis, w2):
+    """A scan's slice pass (squared spacing sharing no unit with the float32 values) by a
+    window in float64: each voxel is the least of f[q] + (p - q)**2 w2 summed in float64
+    over the whole line, rounded once to float32, bit for bit; the float64 envelopes give
+    the same there (their boundaries' rounding picks no other parabola on these data)."""
+    from core.field.distance import envelope, window
+    for shape in [(23, 9, 11), (2, 7, 3), (40, 3, 2)]:
+        f = np.where(rng.random(shape) < 0.1, rng.random(shape) * 50, np.inf).astype(np.float32)
+        np.moveaxis(f, axis, 0)[:, 0, :] = np.inf  # lines without a site
+        g = np.moveaxis(f.astype(np.float64), axis, 0)
+        n = g.shape[0]
+        d2 = w2 * (np.arange(n)[:, None] - np.arange(n)[None, :]) ** 2
+        want = np.moveaxis((g[None] + d2.reshape(n, n, 1, 1)).min(axis=1), 0, axis).astype(np.float32)
+        got, env = f.copy(), f.copy()
+        window.window_pass(got, axis, w2, np.float64)
+        envelope.envelope_pass(env, axis, np.sqrt(w2), np.float64)
+        assert np.array_equal(got, want), shape
+        assert np.array_equal(env, want), shape
+
+
+def test_a_scans_slice_pass_takes_the_window_where_it_is_cheaper(rng, monkeypatch):
+    """On a small volume at a scanner's spacing the float64 pass is priced and, where the
+    distances are short, taken by the window; the distances are the envelopes' bit for bit."""
+    from core.field.distance import exact, window
+    mask = rng.random((40, 48, 48)) < 0.05
+    picked = []
+    real = window.window_pass
+    monkeypatch.setattr(window, "window_pass", lambda f, axis, w2, work=None: (
+        picked.append(np.dtype(work).name), real(f, axis, w2, work)))
+    auto = exact.edt(mask, (1.5, 0.957, 0.957))
+    assert "float64" in picked
+    monkeypatch.setattr(window, "_PASS", "envelope")
+    assert np.array_equal(auto, exact.edt(mask, (1.5, 0.957, 0.957)))
+
 def test_window_cost_picks_the_window_where_distances_are_short(rng):
     """The model's choice: a dense surface (random sites, the VTK head's noisy
     segmentation) leaves short distances and takes the window; one ball in a wide box

@@ -20,6 +20,29 @@ def test_ray_box_axis_parallel_face_and_miss():
     assert tn[4] == 1 and tf[4] == 2            # along an edge
 
 
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_ray_box_in_chunks_is_the_whole_call(shared):
+    """Past RAY_CHUNK rays ray_box works a chunk at a time: the same bits as one pass, with
+    the delicate rays (axis-parallel, along a face, misses) in every chunk."""
+    import core.render.march as mm
+    n = 3 * mm.RAY_CHUNK + 123
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(n, 3))
+    d[::7, 0] = 0.0  # axis-parallel in x
+    d[::11, :2] = 0.0
+    lo, hi = np.array([-1.0, -0.5, 0.0]), np.array([1.0, 0.5, 2.0])
+    if shared:
+        o = np.broadcast_to(np.array([0.3, -0.5, -3.0]), (n, 3))
+    else:
+        o = rng.uniform(-2, 2, size=(n, 3))
+        o[::5, 1] = 0.5  # on a face
+    whole = mm._ray_box(o, d, lo, hi)
+    got = ray_box(o, d, lo, hi)
+    for a, b in zip(got, whole):
+        np.testing.assert_array_equal(a, b)
+    assert (got[0] < got[1]).any() and (got[0] >= got[1]).any()
+
 def slab_sampler(p):
     return np.ones(len(p)), np.ones((len(p), 3))
 
@@ -135,6 +158,18 @@ def test_a_missed_pixel_is_exactly_the_background():
     clear, _ = render({**SMALL, "image": {"width": 30, "height": 30, "background": None}})
     assert clear[0, 0, 3] == 0 and np.all(clear[0, 0, :3] == 0)
 
+
+
+def test_a_clear_background_gives_straight_colour_of_the_composite():
+    """Without a background the image is straight RGBA: colour times alpha is what a black
+    background composites (float32 rounding apart), and no colour is left at alpha 0."""
+    scene = {**SMALL, "march": {"jitter": False}}
+    black, _ = render({**scene, "image": {"width": 40, "height": 40, "background": [0.0, 0.0, 0.0]}})
+    clear, _ = render({**scene, "image": {"width": 40, "height": 40, "background": None}})
+    a = clear[..., 3:].astype(np.float64)
+    assert clear.dtype == np.float32 and 0 < a.mean() < 1 and ((a > 0) & (a < 1)).any()
+    np.testing.assert_allclose(clear[..., :3] * a, black[..., :3], rtol=1e-6, atol=1e-7)
+    assert np.all(clear[..., :3][a[..., 0] == 0] == 0)
 
 def test_plateau_normals_are_finite():
     from core.texture.chain import validate_texture

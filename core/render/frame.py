@@ -301,9 +301,12 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         img = img.copy()
         img[..., :3] += (1.0 - img[..., 3:4]) * np.asarray(bg, dtype=np.float64)
         img[..., 3] = 1.0
-    else:  # straight alpha for files
+    else:  # straight alpha for files, divided in float64 and stored as float32 in one pass
         a = img[..., 3:4]
-        img = np.concatenate([np.where(a > 0, img[..., :3] / np.where(a > 0, a, 1), 0), a], axis=2)
+        out = np.zeros(img.shape, dtype=np.float32)
+        np.divide(img[..., :3], a, out=out[..., :3], where=a > 0)
+        out[..., 3:] = a
+        img = out
     names = checked.get("names") or [objects.default_name(scene, 0)]
     each = [{"name": name, "field_seconds": md.t_field, "grid": md.field.grid.shape,
              "voxel_size": float(md.field.grid.spacing.min()), "step": md.step, "stride": md.stride,
@@ -312,7 +315,7 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
             "samples": stats["samples"], "skipped": stats["skipped"], "steps": stats["steps"],
             "pixels_marched": marched, "adaptive_levels": levels, "camera": cam, "objects": each}
     del info["name"]
-    return img.astype(np.float32), info
+    return img.astype(np.float32, copy=False), info
 
 
 def render_frames(scene, cache=None, frames=None, progress=None):

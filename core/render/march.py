@@ -96,12 +96,29 @@ def auto_camera(lo, hi):
             "up": [0.0, 0.0, 1.0], "fov": fov}
 
 
+RAY_CHUNK = 1 << 16  # rays per pass of ray_box: its (n, 3) temporaries stay in cache
+
+
 def ray_box(origins, dirs, lo, hi):
     """Entry and exit parameters (t_near >= 0, t_far) of rays with the box [lo, hi].
 
     Axis-parallel rays and rays starting on a face are handled without NaN (fmin/fmax
-    ignore the 0 * inf cases); a miss has t_near >= t_far.
+    ignore the 0 * inf cases); a miss has t_near >= t_far. A frame's rays are taken
+    ``RAY_CHUNK`` at a time: on all 2 M rays of a 1080p frame at once, its temporaries'
+    first touch (fresh pages) cost several times the arithmetic.
     """
+    n = len(dirs)
+    if n <= RAY_CHUNK:
+        return _ray_box(origins, dirs, lo, hi)
+    shared = origins.strides[0] == 0
+    t_near, t_far = np.empty(n), np.empty(n)
+    for i in range(0, n, RAY_CHUNK):
+        rows = slice(i, i + RAY_CHUNK)
+        t_near[rows], t_far[rows] = _ray_box(origins[:1] if shared else origins[rows], dirs[rows], lo, hi)
+    return t_near, t_far
+
+
+def _ray_box(origins, dirs, lo, hi):
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / dirs
         eye = origins[:1] if origins.strides[0] == 0 else origins  # one eye: subtract it once

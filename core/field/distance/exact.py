@@ -149,9 +149,10 @@ def edt(sites, spacing):
     ratio of such integers, correctly rounded: an integer one is exact, and a non-integer
     one lies farther from every integer than float32's rounding moves it, so no voxel is
     assigned a different parabola than in exact arithmetic (the tests compare with SciPy
-    bit for bit on squared distances). In that unit a volume that fits one chunk may take a
-    pass by a window instead (``line_pass``), whose every candidate is one exact sum; it
-    holds up to three more float32 copies of the volume (12 bytes per voxel) while it runs.
+    bit for bit on squared distances). A volume that fits one chunk may take a pass by a
+    window instead (``line_pass``), whose every candidate is one sum in the pass's
+    precision; it holds up to three more copies of the volume in that precision (12 bytes
+    per voxel in float32, 24 in float64) while it runs.
     """
     sp = [float(s) for s in spacing]
     ints = integer_weights(sp, sites.shape)
@@ -170,8 +171,9 @@ def _two_in_units(sites, sp):
     do (a scan's in-plane spacing, 0.957 : 0.957 beside slices 1.5 apart), those two run in
     their unit, where their sums are whole numbers below 2**24 and float32 is exact (and the
     window may take the second), and are scaled once into world units (one rounding, as
-    the float path rounds each pass's result); the last pass then takes float64 envelopes
-    on them, as everywhere else."""
+    the float path rounds each pass's result); the last pass then works in float64 on
+    them, by the envelopes or, on a small volume where it is cheaper, by a window
+    (``line_pass``), as everywhere else."""
     usual = _pass_axes(sites.shape)
     orders = [usual] + [(a, *(x for x in range(3) if x != a)) for a in range(3) if a != usual[0]]  # each axis last
     pair = None
