@@ -90,15 +90,16 @@ def refine(march_pixels, width, height, tolerance, levels=2):
             views = [img[dy + oy::s, dx + ox::s] for oy, ox in nbrs]
             ny, nx = min(v.shape[0] for v in views), min(v.shape[1] for v in views)
             views = [v[:ny, :nx] for v in views]
-            hi, lo, total = views[0].copy(), views[0].copy(), views[0].copy()
-            for v in views[1:]:  # in order, as a mean over a stack would add them
+            first, second = views[:2]
+            hi, lo, total = np.maximum(first, second), np.minimum(first, second), first + second
+            for v in views[2:]:  # in order, as a mean over a stack would add them
                 np.maximum(hi, v, out=hi)
                 np.minimum(lo, v, out=lo)
                 total += v
             hi -= lo
             agree = np.all(hi <= tolerance, axis=-1)
             total /= len(views)
-            new[:ny, :nx][agree] = total[agree]
+            np.copyto(new[:ny, :nx], total, where=agree[..., None])
             march_here = np.ones(new.shape[:2], dtype=bool)
             march_here[:ny, :nx] = ~agree
             r, c = np.nonzero(march_here)
