@@ -192,7 +192,6 @@ def test_window_pass_is_the_min_over_the_whole_line(rng, axis, sparse_below, che
         assert np.array_equal(f, before)  # the pilot works on its own copy
 
 
-
 @pytest.mark.parametrize("axis", [0, 1, 2])
 @pytest.mark.parametrize("w2", [2.25, (1.5 / 0.957) ** 2, np.pi])
 def test_a_float64_window_is_the_least_float64_candidate(rng, axis, w2):
@@ -228,6 +227,7 @@ def test_a_scans_slice_pass_takes_the_window_where_it_is_cheaper(rng, monkeypatc
     assert "float64" in picked
     monkeypatch.setattr(window, "_PASS", "envelope")
     assert np.array_equal(auto, exact.edt(mask, (1.5, 0.957, 0.957)))
+
 
 def test_window_cost_picks_the_window_where_distances_are_short(rng):
     """The model's choice: a dense surface (random sites, the VTK head's noisy
