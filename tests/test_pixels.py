@@ -123,6 +123,24 @@ def test_tiles_on_two_threads_give_the_same_image_as_one(monkeypatch):
     assert np.array_equal(a, b) and np.array_equal(a, c) and sa["samples"] == sb["samples"]
 
 
+def test_only_rays_that_meet_the_box_count_towards_threading(monkeypatch):
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", 100)
+    o, d, tn, tf = _rays(400)
+    tf[60:] = tn[60:]  # only 60 rays meet the box: one thread, the caller's
+    seen = set()
+
+    def where(p):
+        seen.add(threading.get_ident())
+        return _ball(p)
+    a, _ = march(o, d, tn, tf, where, 0.05, threads=2)
+    assert seen == {threading.get_ident()}
+    tf[:] = 5.0  # all 400 do: two tiles, in the pool's threads
+    seen.clear()
+    march(o, d, tn, tf, where, 0.05, threads=2)
+    assert threading.get_ident() not in seen and len(seen) == 2
+    assert np.array_equal(a[:60], march(o[:60], d[:60], tn[:60], tf[:60], _ball, 0.05, threads=1)[0])
+
+
 def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypatch):
     monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
     o, d, tn, tf = _rays(4000)

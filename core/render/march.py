@@ -137,7 +137,10 @@ def _ray_box(origins, dirs, lo, hi):
     return np.maximum(tmin, 0.0), tmax
 
 
-PARALLEL_FROM = 1 << 15  # rays: below, one thread (on small arrays two threads mostly wait for the GIL)
+# Rays that meet the box: below, one thread. Two tiles' small arrays mostly wait for the GIL:
+# at 28k-47k such rays two threads took 0.96-1.09x one's time (and up to 1.44x on a bad run),
+# at 61k 0.85x, at 1080p's 0.6-0.8M 0.64x (bench figures, docs/benchmarks.md).
+PARALLEL_FROM = 50_000
 
 
 SAMPLE_CHUNK = 1 << 16  # points per sampler call: its temporaries (fur's normals: 4x that) stay bounded
@@ -185,7 +188,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     stride = step if stride is None else max(float(stride), step)
     j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
     args = (sample, dense or sample, step, stride, skip, epsilon, sigma, max_steps)
-    if threads < 2 or n < PARALLEL_FROM:
+    if threads < 2 or np.count_nonzero(t_near < t_far) < PARALLEL_FROM:
         return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
     tiles = [slice(i, None, threads) for i in range(threads)]
     done = [0.0] * threads
@@ -282,11 +285,13 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         """Add the samples (columns, in order along each ray) to the rays ``at``; returns
         which rays are finished (opaque, or at the inner surface)."""
         done = np.zeros(at.size, dtype=bool)
+        acc, al = rgb[at], alpha[at]  # gathered once: the columns work on them in place
         for k in range(a.shape[1]):
-            w = (1.0 - alpha[at]) * np.where(done, 0.0, a[:, k])
-            rgb[at] += w[:, None] * c[:, k]
-            alpha[at] += w
-            done |= (D[:, k] >= 1.0) | (alpha[at] >= lim)
+            w = (1.0 - al) * np.where(done, 0.0, a[:, k])
+            acc += w[:, None] * c[:, k]
+            al += w
+            done |= (D[:, k] >= 1.0) | (al >= lim)
+        rgb[at], alpha[at] = acc, al
         return done
 
     def lattice(rows):
