@@ -133,15 +133,16 @@ def openvdb_module():
 def production_row(name, v, f, n_diag, vdb, igl, rng, band_vox=6, samples=200):
     """Ours against OpenVDB's mesh-to-level-set on the same lattice (``n_diag`` voxels along the
     bounding box's diagonal, a band of ``band_vox`` voxels) and libigl's exact unsigned
-    distance at every voxel, in one run; peak memory by tracemalloc (NumPy's allocations)."""
+    distance at every voxel, in one run. Ours and OpenVDB alike: best of 3 (fewer past the
+    budget), so both run warm; our peak memory by tracemalloc (NumPy's allocations) in one
+    more call of ours, untimed (tracing slows allocation)."""
     import tracemalloc
     lo, hi = v.min(axis=0), v.max(axis=0)
     h = float(np.linalg.norm(hi - lo)) / n_diag
     band = band_vox * h
+    ours, g = best_of(lambda: mesh_distance_field(v, f, h, band))
     tracemalloc.start()
-    t = time.perf_counter()
-    g = mesh_distance_field(v, f, h, band)
-    ours = time.perf_counter() - t
+    mesh_distance_field(v, f, h, band)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     d = g.values.ravel().astype(np.float64)
@@ -154,7 +155,7 @@ def production_row(name, v, f, n_diag, vdb, igl, rng, band_vox=6, samples=200):
         xf = vdb.createLinearTransform(voxelSize=h)
         pts = (v - g.origin[::-1]).astype(np.float32)  # voxel (i, j, k) at i h: our lattice
         t_v, _ = best_of(lambda: vdb.FloatGrid.createLevelSetFromPolygons(
-            pts, triangles=f.astype(np.uint32), transform=xf, halfWidth=band_vox), runs=3, budget=ours)
+            pts, triangles=f.astype(np.uint32), transform=xf, halfWidth=band_vox))
         t_vdb, ratio = f"{t_v:.2f}", f"{ours / t_v:.2f}"
     t_igl = ""
     if igl is not None and len(f) < 400_000:  # beyond, libigl's whole grid takes minutes

@@ -489,3 +489,31 @@ def test_a_soup_of_thousands_of_loose_faces_is_signed_by_its_winding_number():
     s = rng.choice(np.flatnonzero(np.abs(d) > 0.04), 3000, replace=False)
     w = winding_number(Triangles(vs, fs), p[s], exact_below=10**9)
     assert np.array_equal(d[s] < 0, np.abs(w) > 0.5)
+
+
+def test_cap_face_bounds_hold_over_their_boxes_and_see_an_edge_on_cap_as_thin():
+    """``_face_bounds``: no point of a box has the triangles' summed |w| above its bound
+    (boxes crossing the plane, touching the fan, beside and over it), and a box beside a flat
+    fan, level with it, gets a small fraction of the area bound."""
+    from core.field.mesh.sign import _face_bounds
+    from core.field.mesh.winding import solid_angle
+    rng = np.random.default_rng(4)
+    ring = np.linspace(0, 2 * np.pi, 41)[:-1]
+    rim = np.column_stack([np.cos(ring), np.sin(ring), 0.05 * np.sin(3 * ring)])
+    fan = np.stack([np.full_like(rim, [0.01, 0.02, 0.0]), rim, np.roll(rim, -1, axis=0)], axis=1)  # (40, 3, 3)
+    area = 0.5 * np.linalg.norm(np.cross(fan[:, 1] - fan[:, 0], fan[:, 2] - fan[:, 0]), axis=1)
+    lo = rng.uniform(-2.5, 2.5, (300, 3))
+    hi = lo + rng.uniform(0.01, 0.6, (300, 3))
+    bound = _face_bounds(fan, area, lo, hi)
+    tri = Triangles(fan.reshape(-1, 3), np.arange(120).reshape(-1, 3))
+    ids = np.arange(len(fan))
+    for k in range(len(lo)):
+        p = lo[k] + rng.random((40, 3)) * (hi[k] - lo[k])
+        w = np.abs(solid_angle(tri, ids, p[:, None, :])) / (4 * np.pi)  # (points, faces)
+        assert w.sum(axis=1).max() <= bound[k]
+    assert (bound < 0.5).mean() > 0.3  # not a trivial bound
+    b_lo, b_hi = np.array([1.6, -0.2, -0.1]), np.array([1.9, 0.1, 0.1])
+    beside = _face_bounds(fan, area, b_lo[None], b_hi[None])[0]
+    gap = np.maximum(np.maximum(fan.min(axis=1) - b_hi, b_lo - fan.max(axis=1)), 0.0)
+    by_area = np.minimum(area / (4 * np.pi * np.einsum("ij,ij->i", gap, gap)), 0.5).sum()  # face by face
+    assert beside < 0.35 * by_area

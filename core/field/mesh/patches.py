@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .triangles import unit
+from .triangles import across, unit
 from .voronoi import Regions
 
 MAX_EDGE = 1.0  # voxels: a face with a longer edge keeps its own regions
@@ -52,8 +52,8 @@ def soft_faces(tri, fw, forward, backward, inverse, h):
     irregular[fw[corner_edge_bad]] = True  # edge i starts at corner i ...
     irregular[np.roll(fw, -1, axis=1)[corner_edge_bad]] = True  # ... and ends at corner i + 1
     irregular[fw[tri.flat]] = True
-    small = np.sqrt(tri.ee.max(axis=1)) <= MAX_EDGE * h
-    return small & ~tri.flat & ~irregular[fw].any(axis=1)
+    small = np.sqrt(across(np.maximum, tri.ee)) <= MAX_EDGE * h
+    return small & ~tri.flat & ~across(np.logical_or, irregular[fw])
 
 
 class Patches:

@@ -17,9 +17,11 @@ so we close the mesh instead:
   surface as often as a line beside it, and costs little per face (a face smaller than
   a voxel is met by no line or one).
 * w_C needs only the caps' few faces, and only where it can change the answer: a
-  triangle's solid angle from p is at most its area over the squared distance from p to
-  it, so where the caps' sum of area / (4 pi r^2) is under 1/2 - ``MARGIN`` (r from a block
-  of voxels to a cap's box), |w_C| < 1/2 and |w| > 1/2 exactly when k != 0.
+  triangle's solid angle from p is at most its area over the squared distance r from p to
+  it, times |h| / r (h: p's height over its plane, so a face seen edge-on subtends little),
+  so where the caps' sum of these bounds over 4 pi is under 1/2 - ``MARGIN`` (per block of
+  voxels: a cap's box first, its faces where that is not small), |w_C| < 1/2 and
+  |w| > 1/2 exactly when k != 0.
 
 A closed mesh (boundary empty, however its parts overlap or cut each other) needs no cap at
 all: its sign is the crossing count alone.
@@ -28,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .triangles import Triangles
+from .triangles import Triangles, across
 from .winding import lattice_winding_grid, winding_number, winding_on_lines
 
 MARGIN = 0.05  # of the 1/2 threshold, left to the caps' bound
@@ -109,12 +111,16 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     A face that shares no edge (a soup's stray triangle) is its own cap: it leaves the
     closed surface and adds its solid angle alone, not a fan of three."""
     ends, forward, backward, inverse = edge_info if edge_info is not None else edges(fw)
-    lone = ((forward + backward)[inverse] == 1).all(axis=1)
+    lone = across(np.logical_and, (forward + backward)[inverse] == 1)
     if lone.any():
         forward, backward = forward.copy(), backward.copy()
         forward[inverse[lone]] = backward[inverse[lone]] = 0
+    # The welded vertices' positions: each vertex's group written once, not each corner's.
+    group = np.full(len(v), -1, np.int64)
+    group[f] = fw
+    used = group >= 0
     at = np.zeros((int(fw.max()) + 1, 3))
-    at[fw] = v[f]  # the welded vertices' positions
+    at[group[used]] = v[used]
     fans, piece = caps(at, boundary(ends, forward, backward))
     origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
     closed = np.concatenate([v[f[~lone]], fans[:, ::-1]])  # the mesh less its lone faces, closed
@@ -173,10 +179,14 @@ def _solid(tris, q):
 
 
 def _cap_bound(cap, piece, grid, flat, block=4):
-    """Upper bounds of each piece's |w| at the voxels ``flat`` of ``grid``: its area over 4 pi
-    times the squared distance from the voxel's block (``block`` voxels a side) to the
-    piece's box. Blocks, not voxels: the bound costs blocks x pieces, and stays a bound.
-    Returns (blocks, pieces) bounds and each voxel's block."""
+    """Upper bounds of each piece's |w| at the voxels ``flat`` of ``grid``, per block of
+    ``block`` voxels a side (blocks, not voxels: the bound costs blocks x pieces, and stays
+    a bound). Returns (blocks, pieces) bounds and each voxel's block.
+
+    First the piece's area over 4 pi times the squared distance from the block to the
+    piece's box. Where that is NEAR or more, the piece's faces one by one, which is tighter
+    (``_face_bounds``): a thin cap seen edge-on, as the band beside a scan's hole sees its
+    own, subtends far less than its area says."""
     area = 0.5 * np.linalg.norm(np.cross(cap[:, 1] - cap[:, 0], cap[:, 2] - cap[:, 0]), axis=1)
     n = int(piece.max()) + 1
     A = np.bincount(piece, weights=area, minlength=n)
@@ -201,4 +211,40 @@ def _cap_bound(cap, piece, grid, flat, block=4):
         with np.errstate(divide="ignore"):
             # float32, rounded up: still a bound
             out[i:i + step] = np.nextafter((A / (4 * np.pi * r2)).astype(np.float32), np.float32(np.inf))
+    for j in range(n):
+        rows = np.flatnonzero(out[:, j] >= NEAR)
+        faces = np.flatnonzero(piece == j)
+        if rows.size and faces.size > 1:  # a lone face's box bound is about as good
+            tight = _face_bounds(cap[faces], area[faces], b_lo[rows], b_hi[rows])
+            out[rows, j] = np.minimum(out[rows, j], tight)
     return out, which
+
+
+def _face_bounds(tris, area, b_lo, b_hi):
+    """Upper bounds of the triangles' summed |w| over each box [b_lo, b_hi] (world, rows).
+
+    A flat triangle of area A and unit normal n, seen from p at height h = n.(p - a) over its
+    plane and distance r >= |h| from it, subtends |Omega| = |h| int dA / |x - p|^3 <=
+    A |h| / r^3, and at most a half sphere: so |w| <= min(1/2, A / (4 pi r^2) min(1, |h| / r)).
+    Over a box |h| is at most its value at the centre plus the half-widths times |n|, and r
+    at least the distance between the box and the triangle's box and at least the least
+    |h|. Float32, rounded up: still a bound."""
+    a = tris[:, 0]
+    nrm = np.cross(tris[:, 1] - a, tris[:, 2] - a)
+    length = np.linalg.norm(nrm, axis=1)
+    n = nrm / np.where(length > 0, length, 1.0)[:, None]
+    t_lo, t_hi = tris.min(axis=1), tris.max(axis=1)
+    out = np.zeros(len(b_lo))
+    step = max(1, (1 << 16) // len(tris))
+    for i in range(0, len(b_lo), step):
+        lo, hi = b_lo[i:i + step, None], b_hi[i:i + step, None]  # (k, 1, 3)
+        gap = np.maximum(np.maximum(t_lo - hi, lo - t_hi), 0.0)
+        r = np.sqrt(np.einsum("kij,kij->ki", gap, gap))
+        centre = np.einsum("kij,ij->ki", (lo + hi) / 2 - a, n)
+        spread = np.abs(n) @ ((hi - lo)[:, 0] / 2).T  # (faces, k)
+        h_max = np.abs(centre) + spread.T
+        r = np.maximum(r, np.abs(centre) - spread.T)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = area / (4 * np.pi * r * r) * np.minimum(1.0, h_max / r)
+        out[i:i + step] = np.where(r > 0, np.minimum(w, 0.5), 0.5).sum(axis=1)
+    return np.nextafter(out.astype(np.float32), np.float32(np.inf))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
+from .triangles import across
 
 
 def weld(v, f):
@@ -23,7 +24,7 @@ def _groups(v):
     v = v + 0.0  # -0.0 and 0.0 are one position
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
     s = v[order]
-    new = np.r_[True, (s[1:] != s[:-1]).any(axis=1)]
+    new = np.r_[True, across(np.logical_or, s[1:] != s[:-1])]
     inv = np.empty(len(v), np.int64)
     inv[order] = np.cumsum(new) - 1
     return inv

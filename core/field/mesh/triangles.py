@@ -19,6 +19,15 @@ def unit(v, floor=0.0):
     return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
 
 
+def across(ufunc, a):
+    """``ufunc`` reduced over axis 1 of ``a`` (m, k, ...), a column at a time: on a million
+    faces NumPy reduces an axis of three 3-20x slower than it combines three columns."""
+    out = ufunc(a[:, 0], a[:, 1])
+    for i in range(2, a.shape[1]):
+        ufunc(out, a[:, i], out=out)
+    return out
+
+
 def _cross(x, y):
     """x cross y along the last axis, broadcast: np.cross's general path costs 3x this."""
     out = np.empty(np.broadcast_shapes(x.shape, y.shape))
@@ -99,7 +108,7 @@ class Triangles:
         nn = np.einsum("ij,ij->i", n, n)
         ee = self.ee[rows]
         ee[...] = np.einsum("ijk,ijk->ij", e, e)
-        scale = np.maximum(ee.max(axis=1), 1e-300)
+        scale = np.maximum(across(np.maximum, ee), 1e-300)
         # Zero-area (collinear or repeated vertices): no face region, only edges/points.
         flat = nn <= 1e-24 * scale * scale
         self.flat[rows] = flat
