@@ -517,3 +517,44 @@ def test_cap_face_bounds_hold_over_their_boxes_and_see_an_edge_on_cap_as_thin():
     gap = np.maximum(np.maximum(fan.min(axis=1) - b_hi, b_lo - fan.max(axis=1)), 0.0)
     by_area = np.minimum(area / (4 * np.pi * np.einsum("ij,ij->i", gap, gap)), 0.5).sum()  # face by face
     assert beside < 0.35 * by_area
+
+
+def test_a_large_holes_cap_in_wedges_signs_as_the_exact_winding_number(monkeypatch):
+    """A hole of some 160 rim edges: its cap is cut into wedges (each within the hole's own
+    cap, no more pieces than allowed), the field is the one with the cap whole, and where
+    the caps decide a sign (a field built as if they never mattered differs there) it is
+    the exact winding number's, as on a sample of the band."""
+    from core.field.mesh import sign
+    v, f = icosphere(5, 1.0)
+    x, y, z = v.T
+    v = v * (1 + 0.06 * np.sin(5 * x + 1) * np.cos(4 * y))[:, None]
+    c = v[f].mean(axis=1)
+    f = f[(c[:, 2] > -0.6) & (np.linalg.norm(c - [0.8, 0.5, 0.3], axis=1) > 0.2)]
+    cuts = []
+    real = sign._wedges
+
+    def watched(cap, piece, most):
+        out = real(cap, piece, most)
+        cuts.append((piece, out, most))
+        return out
+    monkeypatch.setattr(sign, "_wedges", watched)
+    h = 0.06
+    g = mesh_distance_field(v, f, h, 3 * h)
+    piece, wedge, most = cuts[0]
+    assert wedge.max() + 1 <= most and np.bincount(piece).max() > 4 * sign.WEDGE
+    assert wedge.max() > piece.max() + 2  # the large hole's cap was cut
+    for j in np.unique(wedge):  # a wedge never spans two holes
+        assert np.unique(piece[wedge == j]).size == 1
+    monkeypatch.setattr(sign, "_wedges", lambda cap, piece, most: piece)
+    assert np.array_equal(g.values, mesh_distance_field(v, f, h, 3 * h).values)
+    monkeypatch.setattr(sign, "_cap_bound", lambda cap, piece, grid, flat, block=4: (
+        np.zeros((1, int(piece.max()) + 1), np.float32), np.zeros(len(flat), np.int64)))
+    blind = mesh_distance_field(v, f, h, 3 * h).values.ravel()
+    p, d = world_points(g), g.values.ravel()
+    decided = np.flatnonzero((np.sign(blind) != np.sign(d)) & (np.abs(d) < 3 * h * (1 - 1e-6)))  # in the band
+    assert decided.size > 5
+    rng = np.random.default_rng(1)
+    s = np.r_[decided, rng.choice(np.flatnonzero(np.abs(d) < 3 * h * (1 - 1e-6)), 2000, replace=False)]
+    s = s[np.abs(d[s]) > 1e-3 * h]  # on the surface either sign is right
+    w = winding_number(Triangles(v, f), p[s], exact_below=10**9)
+    assert np.array_equal(d[s] < 0, np.abs(w) > 0.5)

@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .triangles import across, unit
+from .columns import across
+from .triangles import unit
 from .voronoi import Regions
 
 MAX_EDGE = 1.0  # voxels: a face with a longer edge keeps its own regions

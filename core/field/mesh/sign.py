@@ -30,14 +30,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .triangles import Triangles, across
+from .columns import across
+from .triangles import Triangles
 from .winding import lattice_winding_grid, winding_number, winding_on_lines
 
 MARGIN = 0.05  # of the 1/2 threshold, left to the caps' bound
-NEAR = 0.02  # a cap piece whose bound at a voxel is under this is summed only if need be
+NEAR = 0.05  # a cap piece whose bound at a voxel is under this is summed only if need be
 # Up to this many pieces (a scan's holes) each is summed only where it can matter; more (a
 # soup's strays, each its own) are summed at once: near one another, the bookkeeping costs more.
 APART_UP_TO = 16
+WEDGE = 32  # cap faces a wedge (``_wedges``), where there are pieces to spare
 # Beyond this many pieces the bounds (blocks x pieces) would cost more than the sums they spare.
 BOUNDED_UP_TO = 1024
 # Cap faces up to this many are summed exactly along the voxels' lattice lines; beyond,
@@ -123,7 +125,7 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     at[group[used]] = v[used]
     fans, piece = caps(at, boundary(ends, forward, backward))
     origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
-    closed = np.concatenate([v[f[~lone]], fans[:, ::-1]])  # the mesh less its lone faces, closed
+    closed = np.concatenate([v[f[~lone]] if lone.any() else v[f], fans[:, ::-1]])  # the mesh less its lone faces, closed
     cap = fans
     if lone.any():
         cap = np.concatenate([fans, v[f[lone]]])
@@ -140,6 +142,7 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     if int(piece.max()) + 1 > BOUNDED_UP_TO:  # a soup of thousands of loose faces: the tree at every voxel
         q = grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
         return np.abs(k + _solid(cap, q)) > 0.5
+    piece = _wedges(cap, piece, APART_UP_TO)
     bound, which = _cap_bound(cap, piece, grid, flat)
     need = np.flatnonzero(bound.sum(axis=1)[which] >= 0.5 - MARGIN)
     if not need.size:
@@ -167,6 +170,36 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
             w[sel] += _solid(cap[piece == j], q[sel])
     out[need] = np.abs(kn + w) > 0.5
     return out
+
+
+def _wedges(cap, piece, most):
+    """Pieces (``piece``: each cap face's) cut into wedges of about ``WEDGE`` faces, by the
+    angle of their rim edges about the apex in the cap's own plane, while there are at most
+    ``most`` pieces in all. w_C is the sum over any partition of the caps' faces, and a
+    voxel beside one stretch of a large hole's rim is far from the wedges across it: their
+    bounds stay small there, and only the near wedges are summed."""
+    count = np.bincount(piece)
+    cuts = np.maximum(1, count // WEDGE)
+    while cuts.sum() > most and cuts.max() > 1:
+        cuts[np.argmax(cuts)] -= 1
+    if cuts.max() == 1:
+        return piece
+    out = np.empty_like(piece)
+    base = 0
+    for j, c in enumerate(cuts):
+        faces = np.flatnonzero(piece == j)
+        if c > 1:
+            apex, rim = cap[faces, 0], (cap[faces, 1] + cap[faces, 2]) / 2 - cap[faces, 0]
+            area = np.cross(cap[faces, 1] - apex, cap[faces, 2] - apex).sum(axis=0)  # the cap's vector area
+            e1 = np.cross(area, np.eye(3)[np.argmin(np.abs(area))])
+            e1 /= max(np.linalg.norm(e1), 1e-300)
+            e2 = np.cross(area, e1)
+            angle = np.arctan2(rim @ e2, rim @ e1)
+            out[faces] = base + np.minimum((angle + np.pi) / (2 * np.pi) * c, c - 1).astype(np.int64)
+        else:
+            out[faces] = base
+        base += c
+    return np.unique(out, return_inverse=True)[1].reshape(-1)  # no empty wedge
 
 
 def _solid(tris, q):

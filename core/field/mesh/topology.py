@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .triangles import across
+from .columns import across
 
 
 def weld(v, f):

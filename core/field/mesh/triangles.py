@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
+from .columns import across
 from .winding import WindingTree
 
 
@@ -17,15 +18,6 @@ def unit(v, floor=0.0):
     n = np.sqrt(np.einsum("...j,...j->...", v, v))
     ok = n > floor
     return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
-
-
-def across(ufunc, a):
-    """``ufunc`` reduced over axis 1 of ``a`` (m, k, ...), a column at a time: on a million
-    faces NumPy reduces an axis of three 3-20x slower than it combines three columns."""
-    out = ufunc(a[:, 0], a[:, 1])
-    for i in range(2, a.shape[1]):
-        ufunc(out, a[:, i], out=out)
-    return out
 
 
 def _cross(x, y):

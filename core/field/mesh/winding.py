@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
+from .columns import across
 
 
 def solid_angle(tri, idx, x):
@@ -196,10 +197,10 @@ def crossings(corners, shape):
     corners = np.asarray(corners, dtype=np.float64)
     nz, ny = int(shape[0]), int(shape[1])
     Y, Z = corners[..., 1], corners[..., 2]
-    y0 = np.maximum(np.ceil(Y.min(axis=1)), 0).astype(np.int64)
-    y1 = np.minimum(np.floor(Y.max(axis=1)), ny - 1).astype(np.int64)
-    z0 = np.maximum(np.ceil(Z.min(axis=1)), 0).astype(np.int64)
-    z1 = np.minimum(np.floor(Z.max(axis=1)), nz - 1).astype(np.int64)
+    y0 = np.maximum(np.ceil(across(np.minimum, Y)), 0).astype(np.int64)
+    y1 = np.minimum(np.floor(across(np.maximum, Y)), ny - 1).astype(np.int64)
+    z0 = np.maximum(np.ceil(across(np.minimum, Z)), 0).astype(np.int64)
+    z1 = np.minimum(np.floor(across(np.maximum, Z)), nz - 1).astype(np.int64)
     wy, wz = np.maximum(y1 - y0 + 1, 0), np.maximum(z1 - z0 + 1, 0)
     count = wy * wz
     hit = np.flatnonzero(count)  # most triangles of a fine mesh lie between lines
