@@ -38,7 +38,9 @@ from .voronoi import Regions
 MAX_EDGE = 1.0  # voxels: a face with a longer edge keeps its own regions
 FACES_PER_PATCH = 12  # about, where the faces allow: the cell's side follows from their area
 SLOTS = 16  # faces a row: a larger patch takes several rows
-MIN_CELL, MAX_CELL = 0.25, 2.0  # voxels
+# voxels. Below about 0.6 (a sculpt's faces of a fiftieth of a voxel) cylinders per band voxel
+# cost more than faces per patch: 1.3M faces went 1.9-2.0 -> 1.6-1.7 s at 0.6 (0.25 before).
+MIN_CELL, MAX_CELL = 0.6, 2.0
 MAX_BEND = np.radians(50.0)
 _SLICE = 1 << 15  # faces a step of the per-face passes: their temporaries stay in cache
 
