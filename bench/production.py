@@ -1,6 +1,6 @@
 """Production frames: core's marcher against Cycles rendering the baked volume, one run.
 
-    python bench/production.py [--width 1920 --height 1080] [--samples 16] [--preset fire]
+    python bench/production.py [--width 1920 --height 1080] [--samples 16] [--preset fire] [--runs 2]
 
 Needs the bpy module (``pip install bpy==5.0.1``). The chess pawn on fire, framed by the same
 camera on both sides (core's automatic camera, given to Blender as a scene camera): core
@@ -8,8 +8,8 @@ renders the frame (the whole render call timed; the field is built first and tim
 marching every pixel, then with adaptive pixels (``march.adaptive``: its levels chosen by
 core, and two levels), core bakes the
 volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
-samples (timed, no denoising, transparent film). Prints a table with the times, their ratio
-and the mean |RGB| between each core image and Cycles'.
+samples (timed, no denoising, transparent film); each side timed best of ``--runs``. Prints
+a table with the times, their ratio and the mean |RGB| between each core image and Cycles'.
 """
 from __future__ import annotations
 
@@ -69,6 +69,8 @@ def main():
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--preset", default="fire")
     ap.add_argument("--tolerance", type=float, default=0.02, help="the adaptive row's march.adaptive.tolerance")
+    ap.add_argument("--runs", type=int, default=2, help="each side's best of this many (the first Cycles render "
+                    "also loads its kernels and builds the volume's BVH; core's first fills its memory)")
     args = ap.parse_args()
     import bpy
     bpy.utils.expose_bundled_modules()
@@ -82,11 +84,14 @@ def main():
     t_field = time.perf_counter() - t
     cores = {}  # mode -> (image, seconds: the whole render call, its field cached)
     for ad in (None, {"tolerance": args.tolerance}, {"tolerance": args.tolerance, "levels": 2}):
-        t = time.perf_counter()
-        img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+        times = []
+        for _ in range(args.runs):
+            t = time.perf_counter()
+            img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+            times.append(time.perf_counter() - t)
         mode = "every pixel" if ad is None else (f"adaptive {args.tolerance:g}, {info['adaptive_levels']} levels"
                                                  + ("" if "levels" in ad else " (auto)"))
-        cores[mode] = (img, time.perf_counter() - t, info["pixels_marched"] / (args.width * args.height))
+        cores[mode] = (img, min(times), info["pixels_marched"] / (args.width * args.height))
     t = time.perf_counter()
     bk = prepare(scene, cache=cache)
     d = tempfile.mkdtemp()
@@ -119,9 +124,11 @@ def main():
     sc.render.resolution_percentage = 100
     sc.render.image_settings.file_format = "OPEN_EXR"
     sc.render.filepath = os.path.join(d, "cycles.exr")
-    t = time.perf_counter()
-    bpy.ops.render.render(write_still=True)
-    t_cycles = time.perf_counter() - t
+    t_cycles = np.inf
+    for _ in range(args.runs):
+        t = time.perf_counter()
+        bpy.ops.render.render(write_still=True)
+        t_cycles = min(t_cycles, time.perf_counter() - t)
     im = bpy.data.images.load(sc.render.filepath)
     px = np.empty(args.width * args.height * 4, np.float32)
     im.pixels.foreach_get(px)
@@ -133,7 +140,7 @@ def main():
     for mode, (img, t_core, share) in cores.items():
         mine = img[..., :3] * img[..., 3:4]
         diff = float(np.abs(cyc[..., :3] - mine).mean())
-        print(f"| {mode} | {share:.3f} | {t_core:.1f} | {t_core / t_cycles:.2f} | {diff:.3f} |")
+        print(f"| {mode} | {share:.3f} | {t_core:.2f} | {t_core / t_cycles:.2f} | {diff:.3f} |")
 
 
 if __name__ == "__main__":

@@ -83,13 +83,15 @@ def refine(march_pixels, width, height, tolerance, levels=2):
     count = marched(rows.ravel(), cols.ravel())
     while s > 1:
         todo = []
+        known = np.ascontiguousarray(img[::s, ::s])  # the pixels s apart, side by side: neighbours read whole rows
         for (dy, dx), nbrs in _halving(s):
-            # The new pixels and each neighbour as strided views: neighbours past the image's
-            # far edges leave the last row or column of new pixels without them.
+            # The new pixels, and each neighbour as a slice of the known ones: neighbours past
+            # the image's far edges leave the last row or column of new pixels without them.
             new = img[dy::s, dx::s]
-            views = [img[dy + oy::s, dx + ox::s] for oy, ox in nbrs]
-            ny, nx = min(v.shape[0] for v in views), min(v.shape[1] for v in views)
-            views = [v[:ny, :nx] for v in views]
+            at = [((dy + oy) // s, (dx + ox) // s) for oy, ox in nbrs]
+            ny = min([new.shape[0]] + [known.shape[0] - ky for ky, _ in at])
+            nx = min([new.shape[1]] + [known.shape[1] - kx for _, kx in at])
+            views = [known[ky:ky + ny, kx:kx + nx] for ky, kx in at]
             first, second = views[:2]
             hi, lo, total = np.maximum(first, second), np.minimum(first, second), first + second
             for v in views[2:]:  # in order, as a mean over a stack would add them
@@ -97,7 +99,9 @@ def refine(march_pixels, width, height, tolerance, levels=2):
                 np.minimum(lo, v, out=lo)
                 total += v
             hi -= lo
-            agree = np.all(hi <= tolerance, axis=-1)
+            agree = hi[..., 0] <= tolerance  # channel by channel: NumPy reduces a short axis slowly
+            for c in range(1, hi.shape[-1]):
+                agree &= hi[..., c] <= tolerance
             total /= len(views)
             np.copyto(new[:ny, :nx], total, where=agree[..., None])
             march_here = np.ones(new.shape[:2], dtype=bool)
