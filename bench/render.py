@@ -151,13 +151,14 @@ def main():
     steps = [(0.5, 0.5), (1.0, 1.0), (2.0, 2.0), (0.25, 2.0)] if not args.quick else [(1.0, 1.0)]
     img = {"width": args.size, "height": args.size}
     adaptive = [{"tolerance": 0.02, "levels": 2}]
-    run("default scene: fire on a dodecahedron", {"image": img}, steps, adaptive=adaptive)
+    # Marches of a few tenths of a second: more turns, or one slow turn of a side moves the ratio by 0.2.
+    run("default scene: fire on a dodecahedron", {"image": img}, steps, adaptive=adaptive, turns=9)
     if CTHEAD.exists():
         run("UNC CThead (bone, f >= 150.5), noise", {
             "source": {"type": "volume", "path": str(CTHEAD), "threshold": 150.5},
             "texture": {"preset": "noise"}, "image": img,
             "camera": {"position": [128, -420, 280], "target": [128, 128, 99], "up": [0, 0, 1], "fov": 40}},
-            steps, adaptive=adaptive)
+            steps, adaptive=adaptive, turns=9)
     else:
         print(f"(skipping the CThead: {CTHEAD} not found)")
     if args.hd and PAWN.exists():

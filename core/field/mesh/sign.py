@@ -125,7 +125,8 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     at[group[used]] = v[used]
     fans, piece = caps(at, boundary(ends, forward, backward))
     origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
-    closed = np.concatenate([v[f[~lone]] if lone.any() else v[f], fans[:, ::-1]])  # the mesh less its lone faces, closed
+    # The mesh less its lone faces, closed (no copy of the faces when none is lone).
+    closed = np.concatenate([v[f[~lone]] if lone.any() else v[f], fans[:, ::-1]])
     cap = fans
     if lone.any():
         cap = np.concatenate([fans, v[f[lone]]])
@@ -244,10 +245,10 @@ def _cap_bound(cap, piece, grid, flat, block=4):
         with np.errstate(divide="ignore"):
             # float32, rounded up: still a bound
             out[i:i + step] = np.nextafter((A / (4 * np.pi * r2)).astype(np.float32), np.float32(np.inf))
-    for j in range(n):
+    for j in np.flatnonzero(np.bincount(piece, minlength=n) > 1):  # a lone face's box bound is about as good
         rows = np.flatnonzero(out[:, j] >= NEAR)
-        faces = np.flatnonzero(piece == j)
-        if rows.size and faces.size > 1:  # a lone face's box bound is about as good
+        if rows.size:
+            faces = np.flatnonzero(piece == j)
             tight = _face_bounds(cap[faces], area[faces], b_lo[rows], b_hi[rows])
             out[rows, j] = np.minimum(out[rows, j], tight)
     return out, which
