@@ -59,7 +59,10 @@ def cone_extent(G, tol=1e-6):
     lines = np.concatenate([lines, -lines], axis=1)
     ok = np.concatenate([ok, ok], axis=1) & ((lines @ GT) <= tol).all(axis=2)
     kept = np.where(ok[..., None], lines, 0.0)
-    hi, lo = kept.max(axis=1, initial=0.0), kept.min(axis=1, initial=0.0)
+    hi, lo = np.zeros((n, 3)), np.zeros((n, 3))
+    for m in range(kept.shape[1]):  # candidate by candidate: NumPy reduces a short middle axis slowly
+        np.maximum(hi, kept[:, m], out=hi)
+        np.minimum(lo, kept[:, m], out=lo)
     for a in range(3):
         ga = G[:, :, a]
         hi[(ga <= tol).all(axis=1), a] = 1.0  # the axis itself is in the cone
