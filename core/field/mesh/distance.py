@@ -59,7 +59,10 @@ def _voxel_points(grid, flat):
     return grid.index_to_world(np.stack(np.unravel_index(flat, grid.shape), axis=1).astype(np.float64))
 
 
-_ROWS = 1 << 12  # voxel-row pairs per step of a patch job: its (pairs, slots, 4) boxes stay in cache
+# Voxel-row pairs per step of a patch job: its (pairs, slots, 4) boxes (4 MiB) stay in cache.
+# Against 4096, best of 4-6 taking turns: the open scan 3-5% faster, 1.3M faces no slower;
+# 16384 was faster still on the scan but slower on 1.3M faces in two runs of three.
+_ROWS = 1 << 13
 
 
 def _visit(tri, grid, band, scatter, fw, topo, tick=None, step=lambda x: None):
