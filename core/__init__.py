@@ -6,7 +6,10 @@ Pure Python + NumPy (no bpy, no compiled code). Follows Satherley & Jones,
 import tomllib
 from pathlib import Path
 
+from . import heap
 from .field.grid import Grid
+
+heap.keep_freed_memory()
 
 __all__ = ["Grid"]
 
