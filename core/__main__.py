@@ -12,6 +12,12 @@ import time
 
 import numpy as np
 
+try:  # HYPERTEXTURE_THREADS is read on import: a bad value is reported as every error here
+    from .field import parallel  # noqa: F401
+except ValueError as _bad:
+    print(f"error: {_bad}", file=sys.stderr)
+    raise SystemExit(2) from None
+
 from .description.animation import frame_path, frames
 from .description.control import clip_syntax, parse_clip, two_sided
 from .description.objects import SCENE_ONLY

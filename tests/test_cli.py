@@ -1,4 +1,5 @@
 """The command line: the built-in default runs, errors are one line on stderr."""
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,8 +12,9 @@ from core.field.io import read_nrrd
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "core", *args], cwd=ROOT, capture_output=True, text=True)
+def run(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "core", *args], cwd=ROOT, capture_output=True, text=True,
+                          env=env)
 
 
 def test_default_field_summary_and_output(tmp_path):
@@ -31,6 +33,12 @@ def test_errors_are_one_line_without_traceback(tmp_path):
         r = run(*args)
         assert r.returncode == 2
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_bad_thread_count_in_the_environment_is_one_line_too():
+    r = run("render", "--size", "8", "8", env={**os.environ, "HYPERTEXTURE_THREADS": "two"})
+    assert r.returncode == 2
+    assert r.stderr.strip() == "error: HYPERTEXTURE_THREADS must be a whole number >= 1, got 'two'", r.stderr
 
 
 def test_default_render_writes_a_png(tmp_path):
