@@ -73,6 +73,11 @@ def check_mesh(vertices, faces):
     return v, f
 
 
+# Faces a slice of ``Triangles``'s fill at least: a cap of 35 faces in eight slices on a pool of
+# threads took 1.1 ms, against 0.05 ms in one (a scan's sign builds a dozen such).
+_FILL_AT_LEAST = 4096
+
+
 class Triangles:
     """Per-triangle constants for distance queries (all float64, shape (m, ...))."""
 
@@ -86,7 +91,7 @@ class Triangles:
         self.n, self.ee, self.inv_ee = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
         self.m = np.empty((m, 3, 3))
         self.flat, self.inv_nn = np.empty(m, dtype=bool), np.empty(m)
-        step = max(1, -(-m // 8))
+        step = max(_FILL_AT_LEAST, -(-m // 8))
         map_chunks(lambda lo: self._fill(v, f, slice(lo, lo + step)), range(0, m, step))
         self.a, self.b, self.c = self.verts[:, 0], self.verts[:, 1], self.verts[:, 2]
         self._tree = None
