@@ -42,6 +42,9 @@ SLOTS = 16  # faces a row: a larger patch takes several rows
 # cost more than faces per patch: 1.3M faces went 1.9-2.0 -> 1.6-1.7 s at 0.6 (0.25 before).
 MIN_CELL, MAX_CELL = 0.6, 2.0
 MAX_BEND = np.radians(50.0)
+# voxels: the float32 test's widening. Its values are offsets of at most a patch and a band
+# (tens of voxels, rounded at 2^-24 relative) and its frame is unit to float32: errors of 1e-5.
+_SLACK = np.float32(1e-3)
 _SLICE = 1 << 15  # faces a step of the per-face passes: their temporaries stay in cache
 
 
@@ -66,13 +69,20 @@ class Patches:
     (``centre``, unit ``u``, ``v``, ``n``: n the patch's axis), ``tau`` (the patch's extent
     along n) and ``tan`` (tan theta); ``faces`` (rows, SLOTS), -1 in empty slots, and
     ``boxes`` (rows, SLOTS, 4): each face's box across n in the frame (u0, u1, v0, v1),
-    empty slots (inf, -inf, inf, -inf). All in index units (voxels)."""
+    empty slots (inf, -inf, inf, -inf). All in index units (voxels).
+
+    Kept as one float32 row of ``frame`` per row (u, v, n, tau, tan and the box of its faces'
+    boxes) and one of ``boxes`` (the slots' u0, then u1, v0, v1): a pair's gathers are two
+    takes, not eight fancy indexings (5x faster), and half the bytes. The test's values are
+    offsets from the centre of at most a patch and a band, widened by ``_SLACK``: its
+    candidates hold float64's."""
 
     def __init__(self, regions, centre, u, v, n, tau, tan, faces, boxes):
-        self.regions, self.centre, self.u, self.v, self.n = regions, centre, u, v, n
-        self.tau, self.tan, self.faces, self.boxes = tau, tan, faces, boxes
-        self.row_box = np.stack([boxes[..., 0].min(axis=1), boxes[..., 1].max(axis=1),
-                                 boxes[..., 2].min(axis=1), boxes[..., 3].max(axis=1)], axis=1)
+        self.regions, self.centre, self.faces = regions, centre, faces
+        row_box = np.stack([boxes[..., 0].min(axis=1), boxes[..., 1].max(axis=1),
+                            boxes[..., 2].min(axis=1), boxes[..., 3].max(axis=1)], axis=1)
+        self.frame = np.concatenate([u, v, n, tau[:, None], tan[:, None], row_box], axis=1).astype(np.float32)
+        self.boxes = np.ascontiguousarray(boxes.transpose(0, 2, 1), dtype=np.float32).reshape(len(boxes), -1)
 
     def candidates(self, rows, x):
         """The faces that can hold the nearest point of the mesh to points ``x`` (k, 3),
@@ -81,19 +91,20 @@ class Patches:
         The nearest point q of a face of the patch satisfies p - q = l d with d within
         theta of +-n, so across n p lies within (|height of p| + tau) tan theta of q, and of
         the face's box."""
-        d = x - self.centre[rows]
-        pu = np.einsum("ij,ij->i", d, self.u[rows])
-        pv = np.einsum("ij,ij->i", d, self.v[rows])
-        reach = (np.abs(np.einsum("ij,ij->i", d, self.n[rows])) + self.tau[rows]) * self.tan[rows] + 1e-6
-        rb = self.row_box[rows]  # the row's faces' boxes together: most pairs end here
-        go = np.flatnonzero((rb[:, 0] <= pu + reach) & (rb[:, 1] >= pu - reach) &
-                            (rb[:, 2] <= pv + reach) & (rb[:, 3] >= pv - reach))
-        rows, pu, pv, reach = rows[go], pu[go], pv[go], reach[go]
-        b = self.boxes[rows]
-        ok = (b[..., 0] <= (pu + reach)[:, None]) & (b[..., 1] >= (pu - reach)[:, None]) & \
-             (b[..., 2] <= (pv + reach)[:, None]) & (b[..., 3] >= (pv - reach)[:, None])
-        i, k = np.nonzero(ok)
-        return go[i], self.faces[rows[i], k]
+        d = (x - np.take(self.centre, rows, axis=0)).astype(np.float32)
+        F = np.take(self.frame, rows, axis=0)
+        dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+        pu = dx * F[:, 0] + dy * F[:, 1] + dz * F[:, 2]
+        pv = dx * F[:, 3] + dy * F[:, 4] + dz * F[:, 5]
+        reach = (np.abs(dx * F[:, 6] + dy * F[:, 7] + dz * F[:, 8]) + F[:, 9]) * F[:, 10] + _SLACK
+        u0, u1, v0, v1 = pu - reach, pu + reach, pv - reach, pv + reach
+        # the row's faces' boxes together: most pairs end here
+        go = np.flatnonzero((F[:, 11] <= u1) & (F[:, 12] >= u0) & (F[:, 13] <= v1) & (F[:, 14] >= v0))
+        rows, u0, u1, v0, v1 = rows[go], u0[go, None], u1[go, None], v0[go, None], v1[go, None]
+        b, S = np.take(self.boxes, rows, axis=0), SLOTS
+        ok = (b[:, :S] <= u1) & (b[:, S:2 * S] >= u0) & (b[:, 2 * S:3 * S] <= v1) & (b[:, 3 * S:] >= v0)
+        i, k = np.divmod(np.flatnonzero(ok), S)  # 2.8x faster than np.nonzero's two axes
+        return go[i], np.take(self.faces.reshape(-1), rows[i] * S + k)
 
 
 def build(tri, fw, soft, P, R, h, step=lambda x: None):
