@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..parallel import map_chunks
 from .columns import across
 from .triangles import Triangles
 from .winding import lattice_winding_grid, winding_number, winding_on_lines
@@ -154,21 +155,19 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
         out[need] = np.abs(kn + _solid(cap, q)) > 0.5
         return out
     # Each piece summed where its own bound is over NEAR; the rest only bounded, and summed
-    # too where that bound leaves the answer open.
+    # too where that bound leaves the answer open. A piece a thread: a piece's sum alone is
+    # a few chunks, too few to share out.
+    b = bound[which[need]].astype(np.float64)
+    far = b < NEAR
+    caps_of = [cap[piece == j] for j in range(b.shape[1])]
     w = np.zeros(need.size)
-    rest = np.zeros(need.size)
-    far = []
-    for j in range(bound.shape[1]):
-        bj = bound[which[need], j]
-        near = bj >= NEAR
-        w[near] += _solid(cap[piece == j], q[near])
-        rest[~near] += bj[~near]
-        far.append(~near)
+    for j, wj in enumerate(map_chunks(lambda j: _solid(caps_of[j], q[~far[:, j]]), range(b.shape[1]))):
+        w[~far[:, j]] += wj
+    rest = np.where(far, b, 0.0).sum(axis=1)
     open_ = np.abs(np.abs(kn + w) - 0.5) <= rest
-    for j, fj in enumerate(far):
-        sel = open_ & fj
-        if sel.any():
-            w[sel] += _solid(cap[piece == j], q[sel])
+    sel = [open_ & far[:, j] for j in range(b.shape[1])]
+    for j, wj in enumerate(map_chunks(lambda j: _solid(caps_of[j], q[sel[j]]), range(b.shape[1]))):
+        w[sel[j]] += wj
     out[need] = np.abs(kn + w) > 0.5
     return out
 
@@ -245,12 +244,13 @@ def _cap_bound(cap, piece, grid, flat, block=4):
         with np.errstate(divide="ignore"):
             # float32, rounded up: still a bound
             out[i:i + step] = np.nextafter((A / (4 * np.pi * r2)).astype(np.float32), np.float32(np.inf))
-    for j in np.flatnonzero(np.bincount(piece, minlength=n) > 1):  # a lone face's box bound is about as good
+    def tighten(j):
         rows = np.flatnonzero(out[:, j] >= NEAR)
         if rows.size:
             faces = np.flatnonzero(piece == j)
-            tight = _face_bounds(cap[faces], area[faces], b_lo[rows], b_hi[rows])
-            out[rows, j] = np.minimum(out[rows, j], tight)
+            out[rows, j] = np.minimum(out[rows, j], _face_bounds(cap[faces], area[faces], b_lo[rows], b_hi[rows]))
+
+    map_chunks(tighten, np.flatnonzero(np.bincount(piece, minlength=n) > 1))  # a lone face's box bound is about as good
     return out, which
 
 

@@ -205,8 +205,10 @@ def vertex_regions(tri, f, P, R, keep=None):
     return out
 
 
-def scan(reg, shape_xyz, max_voxels=1 << 21):
-    """Split the regions into jobs whose boxes hold about ``max_voxels`` voxels at most.
+def scan(reg, shape_xyz, max_voxels=1 << 19):
+    """Split the regions into jobs whose boxes hold about ``max_voxels`` voxels at most (the
+    default leaves two threads some thirty jobs to share on a scan, 2^21 left them three
+    unequal patch jobs: 5-10% of the scan's field).
 
     Returns callables; each returns (region row, flat index, d2, margin) of the voxels
     inside its regions: the flat index into a (z, y, x) array of ``shape_xyz`` reversed,
