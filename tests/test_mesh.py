@@ -558,3 +558,18 @@ def test_a_large_holes_cap_in_wedges_signs_as_the_exact_winding_number(monkeypat
     s = s[np.abs(d[s]) > 1e-3 * h]  # on the surface either sign is right
     w = winding_number(Triangles(v, f), p[s], exact_below=10**9)
     assert np.array_equal(d[s] < 0, np.abs(w) > 0.5)
+
+
+@pytest.mark.parametrize("size,below", [(1, 3), (7, 5), (1000, 30), (100_000, 10 ** 6), (50, 1 << 45)])
+def test_edge_keys_unique_as_numpy_gives_them_packed_or_not(size, below):
+    """The edges' unique keys and inverse: packed with their positions into one sort where
+    they fit in 63 bits, a stable argsort where not (the last case); either way as np.unique,
+    and the order sorts the keys with ties in their first order."""
+    from core.field.mesh.columns import unique_inverse
+    keys = np.random.default_rng(size).integers(0, below, size)
+    got, inv = unique_inverse(keys, below)
+    want, want_inv = np.unique(keys, return_inverse=True)
+    assert np.array_equal(got, want) and np.array_equal(inv, want_inv.reshape(-1))
+    from core.field.mesh.columns import sort_order
+    s, order = sort_order(keys, below)
+    assert np.array_equal(s, keys[order]) and np.array_equal(order, np.argsort(keys, kind="stable"))

@@ -28,10 +28,12 @@ regions per feature; the two sets of candidates together cover the band.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..parallel import map_chunks
-from .columns import across
+from .columns import across, sort_order
 from .triangles import unit
 from .voronoi import Regions
 
@@ -117,23 +119,25 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     ids = np.flatnonzero(soft)
     if ids.size == 0:
         return None, ids
-    mean_area = float(0.5 * np.sqrt(np.einsum("ij,ij->i", tri.n[ids], tri.n[ids])).mean()) / h ** 2  # voxels^2
+    n_ids = np.take(tri.n, ids, axis=0)
+    mean_area = float(0.5 * np.sqrt(np.einsum("ij,ij->i", n_ids, n_ids)).mean()) / h ** 2  # voxels^2
+    del n_ids
     cell = float(np.clip(np.sqrt(FACES_PER_PATCH * mean_area), MIN_CELL, MAX_CELL))
     cen = (P[ids, 0] + P[ids, 1] + P[ids, 2]) / 3.0
     key = np.floor(cen / cell).astype(np.int64)
     key -= key.min(axis=0)
     span = key.max(axis=0) + 1
     flat_key = (key[:, 2] * span[1] + key[:, 1]) * span[0] + key[:, 0]
-    order = np.argsort(flat_key)  # a patch's faces in any order
+    flat_key, order = sort_order(flat_key, int(np.prod(span)))
     faces = ids[order]
-    starts = np.flatnonzero(np.r_[True, flat_key[order][1:] != flat_key[order][:-1]])
+    starts = np.flatnonzero(np.r_[True, flat_key[1:] != flat_key[:-1]])
     count = np.diff(np.r_[starts, ids.size])
     patch = np.repeat(np.arange(starts.size), count)
     n_face = unit(tri.n)[0]
     # The patch's axis: its faces' summed (area-weighted) normals.
     # (faces are sorted by patch, so each patch's sums and extremes are reduceat's runs)
-    axis, ok = unit(np.add.reduceat(tri.n[faces], starts, axis=0), 1e-300)
-    centre = np.add.reduceat(cen[order], starts, axis=0) / count[:, None]
+    axis, ok = unit(np.add.reduceat(np.take(tri.n, faces, axis=0), starts, axis=0), 1e-300)
+    centre = np.add.reduceat(np.take(cen, order, axis=0), starts, axis=0) / count[:, None]
     del cen
     step(1 / 3)
     bend = _bend(tri, fw, n_face, faces, patch, starts, axis)
@@ -151,7 +155,7 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     def extents(lo):
         sl = slice(lo, lo + _SLICE)
         pa = patch[sl]
-        c, ax, fu, fv = centre[pa], axis[pa], u[pa], v[pa]
+        c, ax, fu, fv = (np.take(x, pa, axis=0) for x in (centre, axis, u, v))
         b = box[sl]
         b[:, 0::2], b[:, 1::2] = np.inf, -np.inf
         al, ac = np.zeros(pa.size), np.zeros(pa.size)
@@ -205,15 +209,27 @@ def _bend(tri, fw, n_face, faces, patch, starts, axis):
     """Per patch: an upper bound of the angle between its axis and +-the normal of any face
     meeting one of its vertices (``theta`` in the module notes)."""
     nv = int(fw.max()) + 1
-    a = np.zeros((nv, 3))
-    for i in range(3):  # a corner at a time: a million faces' (3m, 3) gathers would be 94 MB each
-        for k in range(3):
-            a[:, k] += np.bincount(fw[:, i], weights=n_face[:, k], minlength=nv)
+    corner = [np.ascontiguousarray(fw[:, i]) for i in range(3)]
+    a = np.empty((nv, 3))
+
+    def normal_sum(k):  # a component a thread; a corner at a time ((3m, 3) gathers: 94 MB each)
+        a[:, k] = np.bincount(corner[0], weights=n_face[:, k], minlength=nv)
+        for i in (1, 2):
+            a[:, k] += np.bincount(corner[i], weights=n_face[:, k], minlength=nv)
+
+    map_chunks(normal_sum, range(3))
     a, _ = unit(a)
-    cos_beta = np.ones(nv)
-    for i in range(3):
-        np.minimum.at(cos_beta, fw[:, i], np.einsum("ij,ij->i", a[fw[:, i]], n_face))
-    cos_beta = np.clip(cos_beta, -1.0, 1.0)
+
+    def least_cos(rows):  # the least a_u . n_t over a half of the faces: the halves' least is exact
+        out = np.ones(nv)
+        for i in range(3):
+            c = corner[i][rows]
+            np.minimum.at(out, c, np.einsum("ij,ij->i", np.take(a, c, axis=0), n_face[rows]))
+        return out
+
+    half = -(-len(fw) // 2)
+    cos_beta = np.clip(functools.reduce(np.minimum, map_chunks(least_cos, [slice(0, half), slice(half, None)])),
+                       -1.0, 1.0)
     sin_beta = np.sqrt(1.0 - cos_beta ** 2)
     # angle(a_u, +-n) + beta_u, as its cosine (cos(x + y), no arccos a corner): the least per
     # face over its corners, in slices of faces on the worker threads, then per patch.
@@ -221,11 +237,11 @@ def _bend(tri, fw, n_face, faces, patch, starts, axis):
 
     def corners(lo):
         sl = slice(lo, lo + _SLICE)
-        ax = axis[patch[sl]]
+        ax = np.take(axis, patch[sl], axis=0)
         worst = np.full(ax.shape[0], 2.0)
         for i in range(3):
             pv = fw[faces[sl], i]
-            ca = np.minimum(np.abs(np.einsum("ij,ij->i", a[pv], ax)), 1.0)
+            ca = np.minimum(np.abs(np.einsum("ij,ij->i", np.take(a, pv, axis=0), ax)), 1.0)
             cb = cos_beta[pv]
             # past a half turn (cb <= -ca) the sum's cosine would rise again: count it as -1
             np.minimum(worst, np.where(cb <= -ca, -1.0, ca * cb - np.sqrt(1.0 - ca * ca) * sin_beta[pv]), out=worst)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .columns import across
+from .columns import across, unique_inverse
 from .triangles import Triangles
 from .winding import lattice_winding_grid, winding_number, winding_on_lines
 
@@ -60,8 +60,7 @@ def edges(fw):
     a, b = fw.ravel(), np.roll(fw, -1, axis=1).ravel()
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     n = int(fw.max()) + 1
-    keys, inverse = np.unique(lo * n + hi, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    keys, inverse = unique_inverse(lo * n + hi, n * n)
     forward = np.bincount(inverse, weights=(a < b), minlength=keys.size).astype(np.int64)
     backward = np.bincount(inverse, minlength=keys.size) - forward
     return np.stack([keys // n, keys % n], axis=1), forward, backward, inverse.reshape(fw.shape)
@@ -127,7 +126,7 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     fans, piece = caps(at, boundary(ends, forward, backward))
     origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
     # The mesh less its lone faces, closed (no copy of the faces when none is lone).
-    closed = np.concatenate([v[f[~lone]] if lone.any() else v[f], fans[:, ::-1]])
+    closed = np.concatenate([np.take(v, f[~lone] if lone.any() else f, axis=0), fans[:, ::-1]])
     cap = fans
     if lone.any():
         cap = np.concatenate([fans, v[f[lone]]])

@@ -23,7 +23,7 @@ def _groups(v):
     the columns, not a sort of the rows as bytes)."""
     v = v + 0.0  # -0.0 and 0.0 are one position
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
-    s = v[order]
+    s = np.take(v, order, axis=0)
     new = np.r_[True, across(np.logical_or, s[1:] != s[:-1])]
     inv = np.empty(len(v), np.int64)
     inv[order] = np.cumsum(new) - 1

@@ -98,7 +98,7 @@ class Triangles:
 
     def _fill(self, v, f, rows):
         V = self.verts[rows]
-        V[...] = v[f[rows]]
+        V[...] = np.take(v, f[rows], axis=0)
         e = np.roll(V, -1, axis=1) - V
         n = self.n[rows]
         n[...] = _cross(e[:, 0], -e[:, 2])
