@@ -8,15 +8,15 @@ array of a size faults its pages in again, each zeroed by the kernel, and on two
 also queue on the process's one memory map. Measured on the open scan's mesh field (77k faces, 128
 voxels along the diagonal, two threads): 0.41-0.45 s with the defaults, 0.33-0.36 s kept; a 1080p
 fire frame of the pawn from the command line 2.7-3.1 s against 2.4-2.5 s; the volume transforms
-and the march alone unchanged. Peak resident memory rose by under 10 MB on those runs.
+and the march alone unchanged. Peak resident memory rose by 15 MB at most on those runs.
 
 Kept means: blocks up to ``MMAP_THRESHOLD`` come from the heap, a heap keeps up to ``TRIM_THRESHOLD``
 free at its top, and grows ``TOP_PAD`` at a time. Memory so kept is reused by the process (the
 next pass) but not returned to the system while the process runs.
 
 Only glibc has these settings (Linux); elsewhere, and with ``HYPERTEXTURE_HEAP=system``, malloc is
-left as it is. Blender's own Linux builds link jemalloc, which does not use them: there this is a
-no-op, as it is for the heap of any allocator but glibc's.
+left as it is. In a process whose malloc is another allocator (jemalloc, as a Blender build may
+link) glibc's settings reach nothing, and this is a no-op.
 """
 from __future__ import annotations
 

@@ -372,7 +372,7 @@ def _lattice_case(v, f, n=24):
     from core.field.mesh.winding import lattice_winding_grid
     zyx = np.indices((n, n, n)).reshape(3, -1).T
     p = zyx[:, ::-1].astype(np.float64)
-    got = lattice_winding_grid(Triangles(v, f).verts, (n, n, n)).ravel()
+    got = lattice_winding_grid(v, f, (n, n, n)).ravel()
     exact = winding_number(Triangles(v, f), p, exact_below=10**9)
     clear = np.abs(brute(v, f, p)) > 1e-6  # points on the surface may go either way
     return got, exact, clear
@@ -573,3 +573,23 @@ def test_edge_keys_unique_as_numpy_gives_them_packed_or_not(size, below):
     from core.field.mesh.columns import sort_order
     s, order = sort_order(keys, below)
     assert np.array_equal(s, keys[order]) and np.array_equal(order, np.argsort(keys, kind="stable"))
+
+
+def test_weld_groups_vertices_by_position_exactly_on_both_paths():
+    """Welded input (no two positions alike: its own indices kept) and input with repeats
+    (a soup's corners, -0.0 beside 0.0, a repeat in one coordinate's last bit apart): the
+    groups are the positions' partition either way."""
+    from core.field.mesh.topology import _groups
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(5000, 3))
+    assert np.array_equal(_groups(v), np.arange(len(v)))
+    near = v[:10].copy()
+    near[:, 1] = np.nextafter(near[:, 1], np.inf)  # one bit apart: distinct positions
+    zeros = np.array([[0.0, 1.0, 2.0], [-0.0, 1.0, 2.0]])
+    w = np.concatenate([v, v[rng.integers(0, len(v), 2000)], near, zeros])
+    g = _groups(w)
+    _, want = np.unique(w + 0.0, axis=0, return_inverse=True)
+    want = want.reshape(-1)
+    # the same partition: each group of one maps to one of the other and back
+    assert len(np.unique(g)) == len(np.unique(want)) == len(np.unique(np.stack([g, want]), axis=1).T)
+    assert g[-1] == g[-2] and len(np.unique(g[:len(v)])) == len(v)

@@ -125,16 +125,18 @@ def inside(v, f, fw, grid, flat, edge_info=None, progress=None):
     at[group[used]] = v[used]
     fans, piece = caps(at, boundary(ends, forward, backward))
     origin, h = grid.origin[::-1], grid.spacing[::-1]  # (x, y, z)
-    # The mesh less its lone faces, closed (no copy of the faces when none is lone).
-    closed = np.concatenate([np.take(v, f[~lone] if lone.any() else f, axis=0), fans[:, ::-1]])
+    # The mesh less its lone faces, closed by the fans (reversed): vertices in index units.
+    points = np.concatenate([v, fans.reshape(-1, 3)])
+    points -= origin
+    points /= h
+    ring = len(v) + np.arange(points.shape[0] - len(v)).reshape(-1, 3)[:, ::-1]
+    closed = np.concatenate([f[~lone] if lone.any() else f, ring])
     cap = fans
     if lone.any():
         cap = np.concatenate([fans, v[f[lone]]])
         piece = np.concatenate([piece, (int(piece.max()) + 1 if piece.size else 0) + np.arange(int(lone.sum()))])
-    closed -= origin
-    closed /= h  # in place: a million faces' corners are 72 MB
-    k = lattice_winding_grid(closed, grid.shape).ravel()[flat]
-    del closed
+    k = lattice_winding_grid(points, closed, grid.shape).ravel()[flat]
+    del points, closed
     if progress is not None:
         progress(0.5)
     out = k != 0

@@ -18,16 +18,34 @@ def weld(v, f):
 
 
 def _groups(v):
-    """Per row of ``v`` (n, 3), the number of its distinct value, in sorted order: as
-    ``np.unique(v, axis=0, return_inverse=True)`` gives, three times faster (a lexsort of
-    the columns, not a sort of the rows as bytes)."""
+    """Per row of ``v`` (n, 3), a number shared by the rows of one value and no other.
+
+    Rows all distinct (a mesh that is welded already, as Blender's are) keep their own index:
+    a hash of the three coordinates' bits, sorted (a million vertices: 8 ms), shows no two
+    alike, and equal rows always hash alike. Otherwise the number of the row's distinct value
+    in sorted order, as ``np.unique(v, axis=0, return_inverse=True)`` gives it, three times
+    faster (a lexsort of the columns, not a sort of the rows as bytes: 73 ms)."""
     v = v + 0.0  # -0.0 and 0.0 are one position
+    bits = v.view(np.uint64)
+    h = np.zeros(len(v), dtype=np.uint64)
+    for i in range(3):
+        h = _mix(h ^ bits[:, i])
+    h.sort()
+    if not (h[1:] == h[:-1]).any():
+        return np.arange(len(v), dtype=np.int64)
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
     s = np.take(v, order, axis=0)
     new = np.r_[True, across(np.logical_or, s[1:] != s[:-1])]
     inv = np.empty(len(v), np.int64)
     inv[order] = np.cumsum(new) - 1
     return inv
+
+
+def _mix(z):
+    """SplitMix64's finalizer (Steele et al. 2014): every bit of ``z`` (uint64) moves every bit out."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
 
 
 def snap(v, tolerance):

@@ -182,11 +182,13 @@ class WindingTree:
 _CANDIDATES = 1 << 21  # triangle-line pairs per chunk of the crossing scan
 
 
-def crossings(corners, shape):
+def crossings(points, faces, shape):
     """Where the lattice's x-lines cross triangles: (line, x, orientation) per crossing.
 
-    ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z) of a grid of
-    ``shape`` (nz, ny, nx); ``line`` is z * ny + y. The point-in-triangle test works on
+    ``points`` (n, 3): vertices in index units (x, y, z) of a grid of ``shape`` (nz, ny, nx);
+    ``faces`` (m, 3) index them (a vertex shared, not a corner each: a million faces' corners
+    would be 72 MB, and most faces of a fine mesh lie between lines, so only their y and z
+    are read). ``line`` is z * ny + y. The point-in-triangle test works on
     the lines' (y, z) with edge functions evaluated from each edge's lexicographically
     first end, so the two triangles of an edge see exactly opposite values, and a value of
     exactly 0 counts as the edge's positive side: the line moved an infinitesimal step in a
@@ -194,13 +196,18 @@ def crossings(corners, shape):
     vertex crosses a closed surface as often as a line beside it, and a triangle whose
     projection is a segment is crossed by none. ``orientation`` (+-1) is the winding
     number's step across the crossing, going +x."""
-    corners = np.asarray(corners, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    faces = np.asarray(faces)
     nz, ny = int(shape[0]), int(shape[1])
-    Y, Z = corners[..., 1], corners[..., 2]
-    y0 = np.maximum(np.ceil(across(np.minimum, Y)), 0).astype(np.int64)
-    y1 = np.minimum(np.floor(across(np.maximum, Y)), ny - 1).astype(np.int64)
-    z0 = np.maximum(np.ceil(across(np.minimum, Z)), 0).astype(np.int64)
-    z1 = np.minimum(np.floor(across(np.maximum, Z)), nz - 1).astype(np.int64)
+
+    def bounds(column, top):
+        c = np.ascontiguousarray(points[:, column])
+        at = [np.take(c, faces[:, i]) for i in range(3)]
+        lo = np.maximum(np.ceil(np.minimum(np.minimum(at[0], at[1]), at[2])), 0).astype(np.int64)
+        hi = np.minimum(np.floor(np.maximum(np.maximum(at[0], at[1]), at[2])), top - 1).astype(np.int64)
+        return lo, hi
+    y0, y1 = bounds(1, ny)
+    z0, z1 = bounds(2, nz)
     wy, wz = np.maximum(y1 - y0 + 1, 0), np.maximum(z1 - z0 + 1, 0)
     count = wy * wz
     hit = np.flatnonzero(count)  # most triangles of a fine mesh lie between lines
@@ -214,7 +221,7 @@ def crossings(corners, shape):
         local = np.arange(k.size) - np.repeat(np.cumsum(count[start:stop]) - count[start:stop], count[start:stop])
         y = (y0[k] + local % wy[k]).astype(np.float64)
         z = (z0[k] + local // wy[k]).astype(np.float64)
-        c = corners[hit[k]]
+        c = np.take(points, faces[hit[k]], axis=0)
         side, weight = [], []
         for i in range(3):
             P, Q = c[:, i, 1:], c[:, (i + 1) % 3, 1:]
@@ -237,10 +244,10 @@ def crossings(corners, shape):
     return np.concatenate(lines), np.concatenate(xs), np.concatenate(signs)
 
 
-def lattice_winding_grid(corners, shape):
+def lattice_winding_grid(points, faces, shape):
     """Winding numbers of a closed surface (each directed edge matched by its reverse) at
     every lattice point of ``shape`` (nz, ny, nx), exactly, as an int32 array, by counting
-    crossings. ``corners`` (m, 3, 3): the triangles' corners in index units (x, y, z).
+    crossings. ``points`` (n, 3): vertices in index units (x, y, z); ``faces`` (m, 3) index them.
 
     Off a closed surface the winding number is whole, and along an x-line it steps by the
     orientation of each triangle crossed (``crossings``), so at a point it is the sum of the
@@ -248,7 +255,7 @@ def lattice_winding_grid(corners, shape):
     first point right of it and summed along x. A point exactly on the surface may go
     either way."""
     nz, ny, nx = (int(s) for s in shape)
-    line, xc, sign = crossings(corners, shape)
+    line, xc, sign = crossings(points, faces, shape)
     acc = np.zeros(nz * ny * (nx + 1), dtype=np.int32)
     first = np.clip(np.floor(xc).astype(np.int64) + 1, 0, nx)  # x > xc strictly, as the points' rule
     np.add.at(acc, line * (nx + 1) + first, sign.astype(np.int32))
