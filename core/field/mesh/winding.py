@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .columns import across
 
 
 def solid_angle(tri, idx, x):
