@@ -81,12 +81,13 @@ class Grid:
         v = self.values.reshape(-1)
         dz, dy, dx = np.where(np.array(self.values.shape) > 1, _strides(self.values.shape), 0)
         tz, ty, tx = t
-        c00 = v.take(base) * (1 - tx) + v.take(base + dx) * tx
-        c01 = v.take(base + dy) * (1 - tx) + v.take(base + dy + dx) * tx
-        c10 = v.take(base + dz) * (1 - tx) + v.take(base + dz + dx) * tx
-        c11 = v.take(base + dz + dy) * (1 - tx) + v.take(base + dz + dy + dx) * tx
-        c0 = c00 * (1 - ty) + c01 * ty
-        c1 = c10 * (1 - ty) + c11 * ty
+        sx = 1 - tx  # once, not per corner: a sampler's call makes several of these
+        rows = [base, base + dy, base + dz]
+        rows.append(rows[2] + dy)
+        c00, c01, c10, c11 = (v.take(r) * sx + v.take(r + dx) * tx for r in rows)
+        sy = 1 - ty
+        c0 = c00 * sy + c01 * ty
+        c1 = c10 * sy + c11 * ty
         out = np.where(inside, c0 * (1 - tz) + c1 * tz, outside)
         return out.reshape(np.shape(points)[:-1])
 

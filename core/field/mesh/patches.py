@@ -44,9 +44,7 @@ SLOTS = 16  # faces a row: a larger patch takes several rows
 # cost more than faces per patch: 1.3M faces went 1.9-2.0 -> 1.6-1.7 s at 0.6 (0.25 before).
 MIN_CELL, MAX_CELL = 0.6, 2.0
 MAX_BEND = np.radians(50.0)
-# voxels: the float32 test's widening. Its values are offsets of at most a patch and a band
-# (tens of voxels, rounded at 2^-24 relative) and its frame is unit to float32: errors of 1e-5.
-_SLACK = np.float32(1e-3)
+_SLACK = np.float32(1e-3)  # voxels: the float32 candidate test's widening (its rounding: ~1e-5 a band of tens)
 _SLICE = 1 << 15  # faces a step of the per-face passes: their temporaries stay in cache
 
 

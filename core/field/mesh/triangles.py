@@ -73,9 +73,10 @@ def check_mesh(vertices, faces):
     return v, f
 
 
-# Faces a slice of ``Triangles``'s fill at least: a cap of 35 faces in eight slices on a pool of
-# threads took 1.1 ms, against 0.05 ms in one (a scan's sign builds a dozen such).
-_FILL_AT_LEAST = 4096
+# Faces a slice of ``Triangles``'s fill: its temporaries stay in cache (a million faces on two
+# threads 75 -> 59 ms against eighths of the mesh), and a small mesh is one slice (a 35-face cap
+# in eighths on a pool of threads took 1.1 ms, 0.05 ms in one; a scan's sign builds a dozen).
+_FILL_SLICE = 1 << 15
 
 
 class Triangles:
@@ -91,8 +92,7 @@ class Triangles:
         self.n, self.ee, self.inv_ee = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
         self.m = np.empty((m, 3, 3))
         self.flat, self.inv_nn = np.empty(m, dtype=bool), np.empty(m)
-        step = max(_FILL_AT_LEAST, -(-m // 8))
-        map_chunks(lambda lo: self._fill(v, f, slice(lo, lo + step)), range(0, m, step))
+        map_chunks(lambda lo: self._fill(v, f, slice(lo, lo + _FILL_SLICE)), range(0, m, _FILL_SLICE))
         self.a, self.b, self.c = self.verts[:, 0], self.verts[:, 1], self.verts[:, 2]
         self._tree = None
 
