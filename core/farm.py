@@ -39,8 +39,9 @@ def _distributed():
 def connect(address):
     """(client, cluster) for ``address``: a scheduler's ("tcp://host:8786") or "local:N", a
     local cluster of N single-threaded worker processes (cluster None for an address). A
-    cluster's own workers should run with ``HYPERTEXTURE_THREADS`` set to their cores each,
-    and without Dask's ``MALLOC_TRIM_THRESHOLD_`` (``distributed.nanny.pre-spawn-environ``)."""
+    cluster's own workers should run with ``HYPERTEXTURE_THREADS`` set to their cores each;
+    Dask's ``MALLOC_TRIM_THRESHOLD_`` (``distributed.nanny.pre-spawn-environ``) is undone
+    when a worker imports core (``core.heap``), unless ``HYPERTEXTURE_HEAP=system``."""
     distributed = _distributed()
     if address.startswith("local:"):
         try:
