@@ -37,7 +37,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .triangles import unit
+from ..parallel import map_chunks
+from .columns import across, sort_order
+from .triangles import _cross, unit
 
 TOL = 1e-5  # voxels
 MAX_CONE = 64  # constraints per vertex up to which its cone's box is computed exactly
@@ -50,14 +52,38 @@ def cone_extent(G, tol=1e-6):
     maximum of e . x over a convex cone cut by the unit ball is 0 or lies at e, at e
     projected onto one constraint plane, or on the line where two planes meet (the KKT
     cases), so those candidates, kept where feasible, give it exactly; ``tol`` accepts
-    the slightly infeasible ones rounding makes, which can only widen the box.
+    the slightly infeasible ones rounding makes, which can only widen the box. Rows are
+    independent: slices of them go to the worker threads.
     """
+    lo, hi = np.empty((len(G), 3)), np.empty((len(G), 3))
+
+    def rows(start):
+        sl = slice(start, start + _CONE_ROWS)
+        lo[sl], hi[sl] = _cone_extent(G[sl], tol)
+
+    map_chunks(rows, range(0, len(G), _CONE_ROWS))
+    return lo, hi
+
+
+_CONE_ROWS = 2048  # cones a slice: their (rows, candidates, constraints) temporaries stay in cache
+
+
+def _feasible(dots, tol):
+    """Which candidates meet every constraint: ``dots`` (n, c, k) <= tol along k, a
+    constraint at a time (NumPy reduces a short last axis slowly)."""
+    ok = dots[..., 0] <= tol
+    for i in range(1, dots.shape[2]):
+        ok &= dots[..., i] <= tol
+    return ok
+
+
+def _cone_extent(G, tol):
     n, k, _ = G.shape
     GT = G.transpose(0, 2, 1)
     j, l = np.triu_indices(k, 1)
-    lines, ok = unit(np.cross(G[:, j], G[:, l]), 1e-8)
+    lines, ok = unit(_cross(G[:, j], G[:, l]), 1e-8)
     lines = np.concatenate([lines, -lines], axis=1)
-    ok = np.concatenate([ok, ok], axis=1) & ((lines @ GT) <= tol).all(axis=2)
+    ok = np.concatenate([ok, ok], axis=1) & _feasible(lines @ GT, tol)
     kept = np.where(ok[..., None], lines, 0.0)
     hi, lo = np.zeros((n, 3)), np.zeros((n, 3))
     for m in range(kept.shape[1]):  # candidate by candidate: NumPy reduces a short middle axis slowly
@@ -71,8 +97,8 @@ def cone_extent(G, tol=1e-6):
         e[a] = 1.0
         proj, pok = unit(e - ga[..., None] * G, 1e-8)  # +-e projected onto each plane
         dots = proj @ GT
-        up = pok & (dots <= tol).all(axis=2)
-        down = pok & (dots >= -tol).all(axis=2)
+        up = pok & _feasible(dots, tol)
+        down = pok & _feasible(-dots, tol)
         hi[:, a] = np.maximum(hi[:, a], np.where(up, proj[..., a], 0.0).max(axis=1, initial=0.0))
         lo[:, a] = np.minimum(lo[:, a], np.where(down, -proj[..., a], 0.0).min(axis=1, initial=0.0))
     return lo - 1e-6, hi + 1e-6
@@ -105,15 +131,15 @@ def face_regions(tri, P, R, keep=None):
     """Prisms over the non-degenerate triangles (of ``keep``, if given). ``P`` (m, 3, 3)
     index-space vertices."""
     t = np.flatnonzero(~tri.flat & (True if keep is None else keep))
-    n, _ = unit(tri.n[t])
-    m, _ = unit(tri.m[t])  # (T, 3, 3) inward in-plane edge normals
-    V = P[t]
+    n, _ = unit(np.take(tri.n, t, axis=0))
+    m, _ = unit(np.take(tri.m, t, axis=0))  # (T, 3, 3) inward in-plane edge normals
+    V = np.take(P, t, axis=0)
     side = np.concatenate([-m, -np.einsum("tij,tij->ti", m, V)[..., None]], axis=2)
     top = np.concatenate([n, (np.einsum("tj,tj->t", n, V[:, 0]) + R)[:, None]], axis=1)
     bottom = np.concatenate([-n, (R - np.einsum("tj,tj->t", n, V[:, 0]))[:, None]], axis=1)
     planes = np.concatenate([side, top[:, None], bottom[:, None]], axis=1)
     ends = np.concatenate([V + R * n[:, None], V - R * n[:, None]], axis=1)
-    return Regions(t, ends.min(axis=1), ends.max(axis=1), planes,
+    return Regions(t, across(np.minimum, ends), across(np.maximum, ends), planes,
                    normal=n, offset=np.einsum("tj,tj->t", n, V[:, 0]), strict=3)
 
 
@@ -129,8 +155,9 @@ def edge_regions(tri, f, P, R, keep=None):
         on[f[keep]] = True
         rows = np.flatnonzero(on[a] & on[b])
         i0, t, a, b = i0[rows], t[rows], a[rows], b[rows]
-    key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
-    order = np.lexsort((tri.flat[t], key))  # per edge, non-degenerate triangles first
+    nv = int(f.max()) + 1
+    key = np.minimum(a, b) * nv + np.maximum(a, b)
+    _, order = sort_order(2 * key + tri.flat[t], 2 * nv * nv)  # per edge, non-degenerate triangles first
     key, t, i0 = key[order], t[order], i0[order]
     first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     second = np.minimum(first + 1, key.size - 1)
@@ -148,12 +175,11 @@ def edge_regions(tri, f, P, R, keep=None):
     mm, d, A, B, t1 = mm[long], d[long], A[long], B[long], t1[long]
     G = np.concatenate([d[:, None], -d[:, None], mm], axis=1)
     lo, hi = cone_extent(G)
-    ab = np.stack([A, B], axis=1)
     planes = np.concatenate([
         np.concatenate([-d, -np.einsum("ij,ij->i", d, A)[:, None]], axis=1)[:, None],
         np.concatenate([d, np.einsum("ij,ij->i", d, B)[:, None]], axis=1)[:, None],
         np.concatenate([mm, np.einsum("ikj,ij->ik", mm, A)[..., None]], axis=2)], axis=1)
-    return Regions(t1, ab.min(axis=1) + R * lo, ab.max(axis=1) + R * hi, planes, A, d, R, strict=2)
+    return Regions(t1, np.minimum(A, B) + R * lo, np.maximum(A, B) + R * hi, planes, A, d, R, strict=2)
 
 
 def vertex_regions(tri, f, P, R, keep=None):
@@ -171,13 +197,14 @@ def vertex_regions(tri, f, P, R, keep=None):
     if not vid.size:
         return []
     # One triangle per vertex, and the vertex's index-space position.
-    vids, at = np.unique(vid, return_index=True)
+    vids, at = _firsts(vid, int(f.max()) + 1)
     owner, pos = t[at], P[t[at], i0[at]]
     # Constraints: (V, W) for each neighbour W through a non-degenerate triangle, once.
     good = ~tri.flat[t]
     src = np.concatenate([np.stack([vid, t, (i0 + j) % 3], axis=1)[good] for j in (1, 2)])
-    key = src[:, 0] * (int(f.max()) + 1) + f[src[:, 1], src[:, 2]]
-    src = src[np.unique(key, return_index=True)[1]]  # sorted by vertex
+    nv = int(f.max()) + 1
+    key = src[:, 0] * nv + f[src[:, 1], src[:, 2]]
+    src = src[_firsts(key, nv * nv)[1]]  # sorted by vertex
     slot = np.searchsorted(vids, src[:, 0])
     g, ok = unit(P[src[:, 1], src[:, 2]] - pos[slot], 1e-9)
     slot, g = slot[ok], g[ok]
@@ -203,6 +230,16 @@ def vertex_regions(tri, f, P, R, keep=None):
         planes = np.concatenate([G, np.einsum("nkj,nj->nk", G, V)[..., None]], axis=2)
         out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, V, np.zeros_like(V), R))
     return out
+
+
+def _firsts(keys, below):
+    """``np.unique(keys, return_index=True)`` for int64 keys in [0, below): the sorted
+    distinct keys and where each first occurs (``sort_order``'s ties keep their order)."""
+    sorted_keys, order = sort_order(keys, below)
+    lead = np.empty(sorted_keys.size, dtype=bool)
+    lead[:1] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=lead[1:])
+    return sorted_keys[lead], order[lead]
 
 
 def scan(reg, shape_xyz, max_voxels=1 << 19):
