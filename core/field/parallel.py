@@ -3,8 +3,8 @@ and the machines we target have two cores or more) and the memory available now.
 from __future__ import annotations
 
 import os
-from collections import deque
 import threading
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor, wait
 
 def _threads():
