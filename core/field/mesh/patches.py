@@ -68,21 +68,20 @@ class Patches:
     ``regions``: the rows' cylinders (``Regions``, ``tri`` the row); per row its frame
     (``centre``, unit ``u``, ``v``, ``n``: n the patch's axis), ``tau`` (the patch's extent
     along n) and ``tan`` (tan theta); ``faces`` (rows, SLOTS), -1 in empty slots, and
-    ``boxes`` (rows, SLOTS, 4): each face's box across n in the frame (u0, u1, v0, v1),
-    empty slots (inf, -inf, inf, -inf). All in index units (voxels).
+    ``boxes`` (rows, 4, SLOTS) float32: each face's box across n in the frame (u0, then u1,
+    v0, v1), empty slots (inf, -inf, inf, -inf). All in index units (voxels).
 
     Kept as one float32 row of ``frame`` per row (u, v, n, tau, tan and the box of its faces'
-    boxes) and one of ``boxes`` (the slots' u0, then u1, v0, v1): a pair's gathers are two
-    takes, not eight fancy indexings (5x faster), and half the bytes. The test's values are
-    offsets from the centre of at most a patch and a band, widened by ``_SLACK``: its
-    candidates hold float64's."""
+    boxes) and one of ``boxes``: a pair's gathers are two takes, not eight fancy indexings (5x
+    faster), and half the bytes. The test's values are offsets from the centre of at most a
+    patch and a band, widened by ``_SLACK``: its candidates hold float64's."""
 
     def __init__(self, regions, centre, u, v, n, tau, tan, faces, boxes):
         self.regions, self.centre, self.faces = regions, centre, faces
-        row_box = np.stack([boxes[..., 0].min(axis=1), boxes[..., 1].max(axis=1),
-                            boxes[..., 2].min(axis=1), boxes[..., 3].max(axis=1)], axis=1)
+        row_box = np.stack([boxes[:, 0].min(axis=1), boxes[:, 1].max(axis=1),
+                            boxes[:, 2].min(axis=1), boxes[:, 3].max(axis=1)], axis=1)
         self.frame = np.concatenate([u, v, n, tau[:, None], tan[:, None], row_box], axis=1).astype(np.float32)
-        self.boxes = np.ascontiguousarray(boxes.transpose(0, 2, 1), dtype=np.float32).reshape(len(boxes), -1)
+        self.boxes = boxes.reshape(len(boxes), -1)
 
     def candidates(self, rows, x):
         """The faces that can hold the nearest point of the mesh to points ``x`` (k, 3),
@@ -121,7 +120,9 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     mean_area = float(0.5 * np.sqrt(np.einsum("ij,ij->i", n_ids, n_ids)).mean()) / h ** 2  # voxels^2
     del n_ids
     cell = float(np.clip(np.sqrt(FACES_PER_PATCH * mean_area), MIN_CELL, MAX_CELL))
-    cen = (P[ids, 0] + P[ids, 1] + P[ids, 2]) / 3.0
+    corner = [P[:, i] if ids.size == len(P) else P[ids, i] for i in range(3)]  # all soft: no gathers
+    cen = (corner[0] + corner[1] + corner[2]) / 3.0
+    del corner
     key = np.floor(cen / cell).astype(np.int64)
     key -= key.min(axis=0)
     span = key.max(axis=0) + 1
@@ -184,12 +185,18 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     row = np.repeat(np.arange(row_start.size), np.diff(np.r_[row_start, row_key.size]))
     slot = rank[mine] % SLOTS
     row_patch = patch[mine][row_start]
-    slots = np.full((row_start.size, SLOTS), -1, np.int64)
-    slots[row, slot] = faces[mine]
-    boxes = np.empty((row_start.size, SLOTS, 4))
-    boxes[..., 0::2], boxes[..., 1::2] = np.inf, -np.inf
-    boxes[row, slot] = box[mine]
-    del box
+    # Written flat, in the layout ``Patches`` keeps: (rows, 4, SLOTS) float32, a face's place
+    # row * SLOTS + slot (2-D fancy assignment of a million rows was 30-100 ms).
+    n_rows, at = row_start.size, row * SLOTS + slot
+    slots = np.full(n_rows * SLOTS, -1, np.int64)
+    slots[at] = faces[mine]
+    boxes = np.empty((n_rows, 4, SLOTS), np.float32)
+    boxes[:, 0::2], boxes[:, 1::2] = np.inf, -np.inf
+    flat = boxes.reshape(-1)
+    kept = box if mine.all() else box[mine]
+    for c in range(4):
+        flat[(row * 4 + c) * SLOTS + slot] = kept[:, c]
+    del box, kept
     radius = rho + R * np.sin(bend) + 1e-6
     half = tau + R + 1e-6
     reach = half[:, None] * np.abs(axis) + radius[:, None] * np.sqrt(np.maximum(1.0 - axis * axis, 0.0))
@@ -199,7 +206,7 @@ def build(tri, fw, soft, P, R, h, step=lambda x: None):
     q = row_patch
     regions = Regions(np.arange(q.size), (centre - reach)[q], (centre + reach)[q], planes[q],
                       centre[q], axis[q], radius[q], feature=False)
-    out = Patches(regions, centre[q], u[q], v[q], axis[q], tau[q], np.tan(bend[q]), slots, boxes)
+    out = Patches(regions, centre[q], u[q], v[q], axis[q], tau[q], np.tan(bend[q]), slots.reshape(n_rows, SLOTS), boxes)
     return out, rejected
 
 
