@@ -560,7 +560,7 @@ def test_a_large_holes_cap_in_wedges_signs_as_the_exact_winding_number(monkeypat
     assert np.array_equal(d[s] < 0, np.abs(w) > 0.5)
 
 
-@pytest.mark.parametrize("size,below", [(1, 3), (7, 5), (1000, 30), (100_000, 10 ** 6), (50, 1 << 45)])
+@pytest.mark.parametrize("size,below", [(1, 3), (7, 5), (1000, 30), (100_000, 10 ** 6), (50, 1 << 60)])
 def test_edge_keys_unique_as_numpy_gives_them_packed_or_not(size, below):
     """The edges' unique keys and inverse: packed with their positions into one sort where
     they fit in 63 bits, a stable argsort where not (the last case); either way as np.unique,
