@@ -233,6 +233,12 @@ def _evaluate(sample, p, sigma):
     return res[0], res[1], (res[2] if len(res) > 2 else sigma * res[0])
 
 
+def _take(a, rows):
+    """Rows ``rows`` (indices or a slice) of ``a``: NumPy 1.26 gathers (n, 3) rows 2-4x faster
+    by ``take`` than by fancy indexing."""
+    return a[rows] if isinstance(rows, slice) else np.take(a, rows, axis=0)
+
+
 def _opacity(D, ext, length):
     """Each sample's opacity over the ``length`` it stands for; the inner surface (D >= 1) is opaque."""
     return np.where(D >= 1.0, 1.0, -np.expm1(-ext * length))
@@ -285,7 +291,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         """Add the samples (columns, in order along each ray) to the rays ``at``; returns
         which rays are finished (opaque, or at the inner surface)."""
         done = np.zeros(at.size, dtype=bool)
-        acc, al = rgb[at], alpha[at]  # gathered once: the columns work on them in place
+        acc, al = np.take(rgb, at, axis=0), alpha[at]  # gathered once: the columns work on them in place
         for k in range(a.shape[1]):
             w = (1.0 - al) * np.where(done, 0.0, a[:, k])
             acc += w[:, None] * c[:, k]
@@ -296,7 +302,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
 
     def lattice(rows):
         """The lattice samples of rays ``rows``: (D, rgb, extinction, which show density)."""
-        D, c, ext = _evaluate(sample, (o if shared else o[rows]) + t[rows, None] * d[rows], sigma)
+        D, c, ext = _evaluate(sample, (o if shared else _take(o, rows)) + t[rows, None] * _take(d, rows), sigma)
         stats["samples"] += D.size
         shows = (D > 0) | (ext > 0)
         near[rows] = shows
@@ -312,7 +318,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         per = max(1, SAMPLE_CHUNK // r)  # rays per sampler call, so its arrays stay bounded
         for i in range(0, rows.size, per):
             at = rows[i:i + per]
-            q = (o if shared else o[at])[:, None, :] + (t[at][:, None] + back)[..., None] * d[at][:, None, :]
+            q = (o if shared else _take(o, at))[:, None, :] + (t[at][:, None] + back)[..., None] * _take(d, at)[:, None, :]
             Dk, ck, ek = _evaluate(dense, q.reshape(-1, 3), sigma)
             stats["samples"] += Dk.size
             Dk, ck, ek = Dk.reshape(at.size, -1), ck.reshape(at.size, -1, 3), ek.reshape(at.size, -1)
@@ -337,7 +343,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         if skip is not None:
             ask = np.flatnonzero(~near & (kk >= wake))
             if ask.size:
-                gap = skip((o if shared else o[ask]) + t[ask, None] * d[ask])
+                gap = skip((o if shared else _take(o, ask)) + t[ask, None] * _take(d, ask))
                 jump = np.floor(gap / stride)
                 far = jump >= 1
                 if slack is not None:  # m strides on, the bound is at most gap + m stride + slack

@@ -185,10 +185,10 @@ def _warp_split(st, p, ctx, first):
         lo[c], hi[c] = ends.min(), ends.max()
 
     def finish(rows):
-        q = p[rows]
+        q = np.take(p, rows, axis=0)  # (n, 3) rows: take is 2-4x NumPy 1.26's fancy indexing
         for c, look in lookups.items():
-            q[:, c] += a * octave_sum(look[rows], st["octaves"], ctx.seed, np.float32, absolute, start=first,
-                                       total=sums[c][rows], drift=drift)
+            q[:, c] += a * octave_sum(np.take(look, rows, axis=0), st["octaves"], ctx.seed, np.float32, absolute,
+                                       start=first, total=sums[c][rows], drift=drift)
         return q
     return out, lo, hi, finish
 

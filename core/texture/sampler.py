@@ -60,8 +60,9 @@ def _finish_reachable(parts, look, lip, r_outer):
     rest = np.flatnonzero(~(reach >= r_outer + 1e-9 * (1 + abs(r_outer))))  # NaN: finish there
     d = np.full(len(q), np.inf)
     if rest.size:
-        q[rest] = finish(rest)
-        d[rest] = look.distance(q[rest])
+        done = finish(rest)
+        q[rest] = done
+        d[rest] = look.distance(done)
     return q, d
 
 
