@@ -360,7 +360,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         if r == 1:  # the lattice is the step: each sample stands for one step
             D, c, ext, hit = lattice(rows)
             at = hit if isinstance(rows, slice) else rows[hit]
-            parts = [(at, D[hit, None], c[hit, None], _opacity(D[hit], ext[hit], sub)[:, None])]
+            parts = [(at, D[hit, None], _take(c, hit)[:, None], _opacity(D[hit], ext[hit], sub)[:, None])]
         else:  # a segment either of whose ends shows density is sampled at the step
             rows = np.arange(ids.size) if isinstance(rows, slice) else rows
             inside = near[rows]
@@ -369,7 +369,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
             whole = segments(rows)
             for at, Dk, _, a in whole:
                 near[at] = (Dk[:, -1] > 0) | (a[:, -1] > 0)
-            parts = segments(lone[enter], (D[enter], c[enter], ext[enter])) + whole
+            parts = segments(lone[enter], (D[enter], _take(c, enter), ext[enter])) + whole
         finished = [at[composite(at, *cols)] for at, *cols in parts if at.size]
         finished = np.concatenate(finished) if finished else np.zeros(0, dtype=np.intp)
         if finished.size:

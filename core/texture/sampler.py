@@ -48,6 +48,11 @@ class _Lookups:
         return self._fns[key](self.p[mask][within])
 
 
+def _rows(a, m):
+    """Rows ``m`` (indices or a slice) of ``a``."""
+    return a[m] if isinstance(m, slice) else np.take(a, m, axis=0)
+
+
 SPLIT_OCTAVES = 2  # a last warp's octaves evaluated before points it cannot reach are dropped
 
 
@@ -160,12 +165,14 @@ def make_sampler(tex, distance, gradient, r_inner, r_outer, light=None, seed=0, 
         seen = D > 0
         if not seen.any():
             return D, rgb
-        m = slice(None) if seen.all() else seen
-        ps, qs, Ds = p[m], q[m], D[m]
+        # indices, not the mask: (n, 3) rows by take are 4x NumPy 1.26's boolean indexing
+        m = slice(None) if seen.all() else np.flatnonzero(seen)
+        ps, Ds = _rows(p, m), D[m]
         base = model.base(col, ps, Ds, seed)
         if model.emissive:
             rgb[m] = base
             return D, rgb
+        qs = _rows(q, m)
 
         def field_gradient(flat):  # at the displaced points; at p itself it may be known
             return gradient(qs[flat]) if q is not p else look.subset("gradient", m, flat)
