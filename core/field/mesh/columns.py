@@ -30,13 +30,27 @@ def sort_order(keys, below):
     return packed, order
 
 
+def _leads(sorted_keys):
+    """Where each run of equal sorted keys starts."""
+    lead = np.empty(sorted_keys.size, dtype=bool)
+    lead[:1] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=lead[1:])
+    return lead
+
+
 def unique_inverse(keys, below):
     """``np.unique(keys, return_inverse=True)`` for int64 keys in [0, below), by
     ``sort_order`` (a million faces' edges 112 -> 45 ms)."""
     sorted_keys, order = sort_order(keys, below)
-    new = np.empty(sorted_keys.size, dtype=bool)
-    new[:1] = True
-    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=new[1:])
+    lead = _leads(sorted_keys)
     inverse = np.empty(sorted_keys.size, dtype=np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    return sorted_keys[new], inverse
+    inverse[order] = np.cumsum(lead) - 1
+    return sorted_keys[lead], inverse
+
+
+def unique_first(keys, below):
+    """``np.unique(keys, return_index=True)`` for int64 keys in [0, below): the sorted
+    distinct keys and where each first occurs (``sort_order``'s ties keep their order)."""
+    sorted_keys, order = sort_order(keys, below)
+    lead = _leads(sorted_keys)
+    return sorted_keys[lead], order[lead]

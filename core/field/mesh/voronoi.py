@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..parallel import map_chunks
-from .columns import across, sort_order
+from .columns import across, sort_order, unique_first
 from .triangles import _cross, unit
 
 TOL = 1e-5  # voxels
@@ -197,14 +197,14 @@ def vertex_regions(tri, f, P, R, keep=None):
     if not vid.size:
         return []
     # One triangle per vertex, and the vertex's index-space position.
-    vids, at = _firsts(vid, int(f.max()) + 1)
+    vids, at = unique_first(vid, int(f.max()) + 1)
     owner, pos = t[at], P[t[at], i0[at]]
     # Constraints: (V, W) for each neighbour W through a non-degenerate triangle, once.
     good = ~tri.flat[t]
     src = np.concatenate([np.stack([vid, t, (i0 + j) % 3], axis=1)[good] for j in (1, 2)])
     nv = int(f.max()) + 1
     key = src[:, 0] * nv + f[src[:, 1], src[:, 2]]
-    src = src[_firsts(key, nv * nv)[1]]  # sorted by vertex
+    src = src[unique_first(key, nv * nv)[1]]  # sorted by vertex
     slot = np.searchsorted(vids, src[:, 0])
     g, ok = unit(P[src[:, 1], src[:, 2]] - pos[slot], 1e-9)
     slot, g = slot[ok], g[ok]
@@ -230,16 +230,6 @@ def vertex_regions(tri, f, P, R, keep=None):
         planes = np.concatenate([G, np.einsum("nkj,nj->nk", G, V)[..., None]], axis=2)
         out.append(Regions(owner[sel], V + R * lo, V + R * hi, planes, V, np.zeros_like(V), R))
     return out
-
-
-def _firsts(keys, below):
-    """``np.unique(keys, return_index=True)`` for int64 keys in [0, below): the sorted
-    distinct keys and where each first occurs (``sort_order``'s ties keep their order)."""
-    sorted_keys, order = sort_order(keys, below)
-    lead = np.empty(sorted_keys.size, dtype=bool)
-    lead[:1] = True
-    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=lead[1:])
-    return sorted_keys[lead], order[lead]
 
 
 def scan(reg, shape_xyz, max_voxels=1 << 19):
