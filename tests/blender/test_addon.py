@@ -605,9 +605,10 @@ def test_esc_during_the_field_build_stops_it(suzanne, fresh, monkeypatch):
 
 def test_a_million_face_object_reports_progress_stops_on_esc_and_renders(fresh, monkeypatch):
     """A sculpt-sized object (an icosphere of 1.3M faces): while its field builds, progress
-    comes at least every few seconds, and Esc pressed two seconds in stops the render within
-    a few seconds (bounds far above the 0.9 s and 0.5 s core measures, for a shared machine);
-    then, without Esc, it renders."""
+    comes at least every few seconds, and Esc pressed 0.3 s in stops the render within a few
+    seconds (bounds far above the 0.9 s and 0.5 s core measures, for a shared machine; the
+    whole render now takes under two seconds, so Esc comes early enough to land in the
+    field's build); then, without Esc, it renders."""
     bpy.ops.object.select_all(action="DESELECT")
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=9, radius=1.0)
     ob = bpy.context.active_object
@@ -619,14 +620,14 @@ def test_a_million_face_object_reports_progress_stops_on_esc_and_renders(fresh, 
     original = ops._Job.progress
     calls, pressed = [], []
 
-    def esc_two_seconds_in(self, fraction, label=None):
+    def esc_early(self, fraction, label=None):
         calls.append(time.perf_counter())
         if len(calls) == 1:  # Esc, from another thread as the modal handler's is, while the work runs
-            press = threading.Timer(2.0, lambda: (pressed.append(time.perf_counter()), setattr(self, "cancel", True)))
+            press = threading.Timer(0.3, lambda: (pressed.append(time.perf_counter()), setattr(self, "cancel", True)))
             press.daemon = True
             press.start()
         return original(self, fraction, label)
-    monkeypatch.setattr(ops._Job, "progress", esc_two_seconds_in)
+    monkeypatch.setattr(ops._Job, "progress", esc_early)
     assert bpy.ops.hypertexture.render_image() == {"CANCELLED"}
     stopped = time.perf_counter()
     assert pressed and stopped - pressed[0] < 3.0
