@@ -131,6 +131,8 @@ def test_only_rays_that_meet_the_box_count_towards_threading(monkeypatch):
 
     def where(p):
         seen.add(threading.get_ident())
+        if len(seen) < 2 and threading.get_ident() != threading.main_thread().ident:
+            threading.Event().wait(0.01)  # a tile waits for the other to start: one thread took both, now and then
         return _ball(p)
     a, _ = march(o, d, tn, tf, where, 0.05, threads=2)
     assert seen == {threading.get_ident()}
