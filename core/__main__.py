@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-try:  # HYPERTEXTURE_THREADS is read on import: a bad value is reported as every error here
-    from .field import parallel  # noqa: F401
+try:  # HYPERTEXTURE_THREADS and _PROCESSES are read on import: a bad value is reported as every error here
+    from .field import parallel, processes  # noqa: F401
 except ValueError as _bad:
     print(f"error: {_bad}", file=sys.stderr)
     raise SystemExit(2) from None

@@ -13,6 +13,10 @@ MODULES = (props, ops, panel)
 
 def register():
     import bpy
+    from ..core.field import processes
+    # A march's tiles fork where that is safe (core.field.processes); a running Blender's
+    # UI, GPU contexts and threads are not copied into children: threads there.
+    processes.use(bpy.app.background)
     props.build()
     for mod in MODULES:
         for cls in mod.CLASSES:

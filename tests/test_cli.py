@@ -39,6 +39,10 @@ def test_a_bad_thread_count_in_the_environment_is_one_line_too():
     r = run("render", "--size", "8", "8", env={**os.environ, "HYPERTEXTURE_THREADS": "two"})
     assert r.returncode == 2
     assert r.stderr.strip() == "error: HYPERTEXTURE_THREADS must be a whole number >= 1, got 'two'", r.stderr
+    r = run("render", "--size", "8", "8", env={**os.environ, "HYPERTEXTURE_PROCESSES": "yes"})
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("error: HYPERTEXTURE_PROCESSES must be 0 (threads only) or 1 (fork where safe), "
+                                "got 'yes'"), r.stderr
 
 
 def test_default_render_writes_a_png(tmp_path):

@@ -1,10 +1,13 @@
 """Adaptive pixels (core.render.pixels) and the marcher's tiles on both cores: against full marches."""
+import os
+import sys
 import threading
 
 import numpy as np
 import pytest
 
 import core.render.march as march_module
+from core.field import processes
 from core.render.march import march
 from core.render.pixels import auto_levels, refine
 from core.render.frame import Cancelled
@@ -114,7 +117,16 @@ def _ball(p):
     return D, np.repeat(D[:, None], 3, axis=1)
 
 
-def test_tiles_on_two_threads_give_the_same_image_as_one(monkeypatch):
+@pytest.fixture(params=["threads", "processes"])
+def tiles(request, monkeypatch):
+    """The march's tiles on threads, or (Linux) on forked processes."""
+    if request.param == "processes" and not sys.platform.startswith("linux"):
+        pytest.skip("forked tiles are Linux's")
+    monkeypatch.setattr(processes, "_ALLOWED", [request.param == "processes"])
+    return request.param
+
+
+def test_tiles_give_the_same_image_as_one(monkeypatch, tiles):
     monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
     o, d, tn, tf = _rays(999)
     a, sa = march(o, d, tn, tf, _ball, 0.05, threads=1)
@@ -125,6 +137,7 @@ def test_tiles_on_two_threads_give_the_same_image_as_one(monkeypatch):
 
 def test_only_rays_that_meet_the_box_count_towards_threading(monkeypatch):
     monkeypatch.setattr(march_module, "PARALLEL_FROM", 100)
+    monkeypatch.setattr(processes, "_ALLOWED", [False])
     o, d, tn, tf = _rays(400)
     tf[60:] = tn[60:]  # only 60 rays meet the box: one thread, the caller's
     seen = set()
@@ -143,15 +156,42 @@ def test_only_rays_that_meet_the_box_count_towards_threading(monkeypatch):
     assert np.array_equal(a[:60], march(o[:60], d[:60], tn[:60], tf[:60], _ball, 0.05, threads=1)[0])
 
 
-def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypatch):
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked tiles are Linux's")
+def test_forked_tiles_run_in_the_caller_and_a_child_and_leave_none(monkeypatch, tmp_path):
+    """Past PARALLEL_FROM rays meeting the box, one tile runs in the caller, the other in a
+    forked child (each writes its process id as it samples); below it, the caller alone. No
+    child is left afterwards."""
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", 100)
+    monkeypatch.setattr(processes, "_ALLOWED", [True])
+    log = tmp_path / "pids"
+
+    def where(p):
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return _ball(p)
+    o, d, tn, tf = _rays(400)
+    tf[60:] = tn[60:]
+    march(o, d, tn, tf, where, 0.05, threads=2)
+    assert set(log.read_text().split()) == {str(os.getpid())}
+    log.unlink()
+    tf[:] = 5.0
+    march(o, d, tn, tf, where, 0.05, threads=2)
+    pids = set(log.read_text().split())
+    assert str(os.getpid()) in pids and len(pids) == 2
+    child = int((pids - {str(os.getpid())}).pop())
+    with pytest.raises(ProcessLookupError):  # reaped: no such process now
+        os.kill(child, 0)
+
+
+def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypatch, tiles, tmp_path):
     monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
     o, d, tn, tf = _rays(4000)
     caller, seen = threading.get_ident(), []
-
-    calls = []
+    log = tmp_path / "calls"
 
     def slow(p):  # long enough for the caller to be asked about progress
-        calls.append(1)
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
         threading.Event().wait(0.02)
         return _ball(p)
 
@@ -163,11 +203,15 @@ def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypa
         march(o, d, tn, tf, slow, 0.05, progress=progress, threads=2)
     assert len(seen) == 3 and all(t == caller for t, _ in seen)
     assert all(0 <= f <= 1 for _, f in seen)
-    # The tiles stopped at their next step: a whole march samples 80 steps in each tile.
-    assert len(calls) < 60
+    # The tiles stopped at their next step (a forked one is killed): a whole march samples
+    # 80 steps in each tile, and none samples after the call returns.
+    calls = len(log.read_text().split())
+    assert calls < 60
+    threading.Event().wait(0.1)
+    assert len(log.read_text().split()) == calls
 
 
-def test_an_error_in_one_tile_reaches_the_caller(monkeypatch):
+def test_an_error_in_one_tile_reaches_the_caller(monkeypatch, tiles):
     monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
     o, d, tn, tf = _rays(500)
 

@@ -36,7 +36,7 @@ import os
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +47,7 @@ from ..field.grid import gradient, lattice_sample_gradient
 from ..field.parallel import available_memory
 from ..plugin import check
 from ..render.frame import finest_detail, later, medium
+from ..render.skip import bound_for
 from ..texture.chain import flow_velocity, is_emissive, keeps_solid, move_bound
 from ..texture.colour import LIGHT_PARAMS
 from ..texture.sampler import reads_at_p
@@ -208,6 +209,7 @@ def prepare(scene, frame=None, field=None, cache=None, dense=False, progress=Non
         else None
     md = medium(scene, frame, field, cache, light=light, progress=progress)
     settings = md.s["bake"]
+    md = replace(md, skip=bound_for(md, layout(md, settings).voxels))
     shade = check(LIGHT_PARAMS, s.get("light") or {}, "light") if glows and all(lit) else None
     v = flow_velocity(world_textures(md.s, md.field.unit)[0])
     at_p = tuple(k for k in ("distance", "gradient") if any(k in reads_at_p(t) for t in texs))
@@ -228,7 +230,7 @@ def _evaluate(bk, k0, k1, deep, full, chunk, where=None):
     axes = bg.axes(k0, k1)
     n = (k1 - k0) * bg.shape[1] * bg.shape[2]
     ext, D, rgb = np.zeros(n), np.zeros(n), np.zeros((n, 3))
-    open_ = md.skip.lattice(axes).reshape(-1) <= 0
+    open_ = md.skip.lattice(axes).reshape(-1) <= md.skip.clear
     live = np.flatnonzero(open_ if where is None else open_[where])
     if where is not None:
         live = where[live]

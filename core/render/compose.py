@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .march import march, ray_box
+from .skip import bound_for
 
 
 def _intervals(org, dirs, boxes):
@@ -83,21 +84,22 @@ def mixed(media, boxes):
     return sample
 
 
-def mixed_skip(media, boxes):
-    """The skip bound of media together: the least of each one's (its own bound inside its
-    box; outside, the distance to the box, where it cannot be non-zero). The least of
-    bounds that grow no faster than distance plus their ``slack`` grows no faster than
-    distance plus the largest."""
+def mixed_skip(bounds, boxes):
+    """The skip bound of media together, from each one's bound and box: the least of each
+    one's (its own bound inside its box; outside, the distance to the box, where it cannot
+    be non-zero). The least of bounds that grow no faster than distance plus their
+    ``slack`` grows no faster than distance plus the largest."""
     def skip(p):
         out = np.full(len(p), np.inf)
-        for md, (lo, hi) in zip(media, boxes):
+        for bound, (lo, hi) in zip(bounds, boxes):
             gap = np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0), axis=1)
             inside = np.flatnonzero(gap == 0)
             if inside.size:
-                gap[inside] = md.skip(p[inside])
+                gap[inside] = bound(p[inside])
             out = np.minimum(out, gap)
         return out
-    slacks = [getattr(md.skip, "slack", None) for md in media]
+    slacks = [getattr(bound, "slack", None) for bound in bounds]
+    skip.clear = 0.0  # a distance: the media's marks are not comparable
     if None not in slacks:
         skip.slack = max(slacks)
     return skip
@@ -120,6 +122,10 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
               np.minimum(np.asarray(md.field.room[1], dtype=np.float64), g[1])) for md, g in zip(media, grids)]
     gn, gf = _intervals(org, dirs, grids)
     rn, rf = _intervals(org, dirs, rooms)
+    bounds = [bound_for(md, np.count_nonzero(gn[:, i] < gf[:, i])) for i, md in enumerate(media)]
+    if skip:  # built here, once, before a march threads or forks its tiles
+        for bound in bounds:
+            bound.grid()
     rank, ranks = clusters(rn, rf)
     out = np.zeros((n, 4))
     stats = {"samples": 0, "skipped": 0, "steps": 0}
@@ -147,14 +153,15 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
                 md = media[members[0]]
                 i = members[0]
                 rgba, st = march(_rows(org, rays), dirs[rays], gn[rays, i], gf[rays, i], md.sample, md.step,
-                                 md.skip if skip else None, jit[rays], epsilon, md.sigma, progress=tick,
+                                 bounds[i] if skip else None, jit[rays], epsilon, md.sigma, progress=tick,
                                  stride=md.stride, dense=md.dense)
             else:
                 ms = [media[i] for i in members]
                 boxes = [grids[i] for i in members]
                 t0, t1 = rn[rays][:, members].min(axis=1), rf[rays][:, members].max(axis=1)
                 rgba, st = march(_rows(org, rays), dirs[rays], t0, t1, mixed(ms, boxes), min(md.step for md in ms),
-                                 mixed_skip(ms, boxes) if skip else None, jit[rays], epsilon, progress=tick,
+                                 mixed_skip([bounds[i] for i in members], boxes) if skip else None, jit[rays],
+                                 epsilon, progress=tick,
                                  stride=min(md.stride for md in ms))
             front = 1.0 - out[rays, 3:4]
             out[rays] += front * rgba

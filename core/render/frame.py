@@ -15,8 +15,7 @@ from ..description import animation, control, objects
 from ..description.schema import validate
 from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
 from ..field.cache import FieldCache, fingerprint
-from ..field.grid import (Grid, axis_lipschitz, gradient as field_gradient, lattice_corner, sample_gradient,
-                          swept_minimum)
+from ..field.grid import axis_lipschitz, gradient as field_gradient, sample_gradient
 from ..field.parallel import available_memory
 from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
@@ -25,6 +24,7 @@ from ..texture.sampler import make_sampler, splits
 from .compose import march_media
 from .march import auto_camera, camera_rays, pixel_size
 from .pixels import auto_levels, check_adaptive, refine
+from .skip import coarse, fine, refinable
 
 
 class Cancelled(Exception):
@@ -47,6 +47,7 @@ class Medium:
     amax: float
     t_field: float
     done: float = 0.0  # the share of the run's progress the field build took (0: cached)
+    fine_skip: object = None  # a tighter skip bound, built on first use (``core.render.skip.fine``), or None
 
 
 def animation_reach(scene, s, unit):
@@ -70,58 +71,6 @@ def _steps(s, texs, h):
         return own * h
     step = pick("step", min(t["step"] for t in texs))
     return step, max(step, pick("stride", min(t["stride"] or t["step"] for t in texs)))
-
-
-def _skip(field, boxes, r_outer, reach_out=0.0):
-    """Empty-space skipping (Hart 1996): a safe distance from p to anywhere D can be non-zero.
-
-    D(p) > 0 needs the trilinear field below r_outer at q = p + b for an offset b in the
-    textures' displacement box B, so at a grid corner c of q's cell, which is exact there;
-    d is 1-Lipschitz, so for |x - p| <= t some point of p + B (widened by a cell) lies within
-    r_outer + t of the surface. ``swept_minimum`` G holds, at each voxel, the minimum of the
-    field over that box widened by three cells in all (the cells of p, of p + b and of its
-    nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
-    corners of p's cell: G at one of them (the lowest, one lookup) bounds the jump, and
-    t <= G(corner) - |h| - r_outer is safe. Density steps that read d at p itself and reach ``reach_out`` beyond
-    the surface (fur) need d(p) < reach_out: subtracting it too keeps the jump safe. The
-    grid of G minus all that is kept in float32, rounded down, so a query is one lookup.
-    """
-    grid = field.grid
-    key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
-    slack = float(np.linalg.norm(grid.spacing))
-    below = r_outer + slack + reach_out
-
-    def bound():  # G - below on the voxels, rounded down to float32 (so still a lower bound)
-        if key not in field.memo:
-            field.memo[key] = swept_minimum(grid, key[0], key[1])
-        G = field.memo[key]
-        c = np.float32(below)
-        if c < below:
-            c = np.nextafter(c, np.float32(np.inf))
-        return Grid(np.nextafter(G.values - c, np.float32(-np.inf)), G.spacing, G.origin)
-
-    def grid_of_bound():
-        with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
-            if (key, below) not in field.memo:
-                field.memo[(key, below)] = bound()
-        return field.memo[(key, below)]
-    return SkipBound(grid_of_bound, slack)
-
-
-class SkipBound:
-    """``_skip``'s bound: ``skip(points)``, or ``skip.lattice((x, y, z))`` on every point of
-    an axis-aligned lattice at once (a bake's planes); 0 off the field's grid. Read at its
-    cell's lowest corner, it changes between two points by at most their distance plus
-    ``slack``, a cell's diagonal (the march asks it no more often than that allows a jump)."""
-
-    def __init__(self, grid, slack):
-        self._grid, self.slack = grid, slack
-
-    def __call__(self, p):
-        return self._grid().corner(p, outside=0.0)
-
-    def lattice(self, axes):
-        return lattice_corner(self._grid(), axes, outside=0.0)
 
 
 FIELD_SHARE = 0.3  # of a run's progress bar, when it builds its distance field
@@ -197,9 +146,12 @@ def medium(scene, frame=None, field=None, cache=None, light=None, progress=None,
         layers = [(control.clip_weight(layer, grid, field.room, cache, f"layers[{i}].clip"), sampler(t), sigma(t))
                   for i, (layer, t) in enumerate(zip(s["layers"], texs[1:]))]
         sample = dense = control.layered_sampler(sample, sigma(texs[0]), layers)
-    skip = _skip(field, [displacement_box(t) for t in texs], r_outer, max(surface_reach(t) for t in texs))
+    skip = coarse(field, [displacement_box(t) for t in texs], r_outer, max(surface_reach(t) for t in texs))
+    fine_skip = None
+    if refinable(texs):
+        fine_skip = fine(field, texs, r_outer, seed, s["time"], skip)
     return Medium(s, field, sample, dense, skip, sigma(texs[0]), *_steps(s, texs, h), r_inner, r_outer, amax,
-                  t_field, FIELD_SHARE if built else 0.0)
+                  t_field, FIELD_SHARE if built else 0.0, fine_skip)
 
 
 def finest_detail(md):

@@ -32,6 +32,7 @@ from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 
 import numpy as np
 
+from ..field import processes
 from ..field.parallel import THREADS
 
 
@@ -191,6 +192,14 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     if threads < 2 or np.count_nonzero(t_near < t_far) < PARALLEL_FROM:
         return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
     tiles = [slice(i, None, threads) for i in range(threads)]
+    if processes.enabled():  # the tiles write their rays' rgba straight into the caller's memory
+        rgba = processes.shared_array((n, 4))
+
+        def tile(i, report):
+            sl = tiles[i]
+            rgba[sl], st = _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], *args, progress=report)
+            return st
+        return rgba, _merged(processes.fork_map(tile, range(threads), progress))
     done = [0.0] * threads
     stop = threading.Event()
 
@@ -219,12 +228,15 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
             wait(futures)
             raise
     rgba = np.empty((n, 4))
-    stats = {"samples": 0, "skipped": 0, "steps": 0}
-    for sl, (part, st) in zip(tiles, parts):
+    for sl, (part, _) in zip(tiles, parts):
         rgba[sl] = part
-        stats = {"samples": stats["samples"] + st["samples"], "skipped": stats["skipped"] + st["skipped"],
-                 "steps": max(stats["steps"], st["steps"])}
-    return rgba, stats
+    return rgba, _merged([st for _, st in parts])
+
+
+def _merged(stats):
+    """The tiles' stats as one march's."""
+    return {"samples": sum(st["samples"] for st in stats), "skipped": sum(st["skipped"] for st in stats),
+            "steps": max(st["steps"] for st in stats)}
 
 
 def _evaluate(sample, p, sigma):
@@ -265,6 +277,7 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
     kk = np.zeros(ids.size)  # lattice sample index along each ray
     wake = np.zeros(ids.size)  # the index from which the skip bound could allow a jump
     slack = getattr(skip, "slack", None)
+    clear = min(0.0, getattr(skip, "clear", 0.0))
     near = np.zeros(ids.size, dtype=bool)  # its last lattice sample had density
     rgb, alpha = np.zeros((ids.size, 3)), np.zeros(ids.size)
     lim = 1.0 - epsilon
@@ -344,10 +357,14 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
             ask = np.flatnonzero(~near & (kk >= wake))
             if ask.size:
                 gap = skip((o if shared else _take(o, ask)) + t[ask, None] * _take(d, ask))
-                jump = np.floor(gap / stride)
+                # D = 0 at every lattice point closer than the bound, this one included
+                # when it is positive, or above the bound's ``clear``: passed, not sampled.
+                jump = np.ceil(gap / stride)
+                if clear < 0:
+                    jump[(gap > clear) & (jump < 1)] = 1.0
                 far = jump >= 1
                 if slack is not None:  # m strides on, the bound is at most gap + m stride + slack
-                    wake[ask] = kk[ask] + np.maximum(1.0, np.ceil((stride - gap - slack) / stride))
+                    wake[ask] = kk[ask] + np.maximum(1.0, np.ceil((clear - gap - slack) / stride))
                 if far.any():  # these rays move on whole strides and are sampled next round
                     kk[ask[far]] += jump[far]
                     stats["skipped"] += int(jump[far].sum())

@@ -16,6 +16,14 @@ import numpy as np
 # A bound on |noise|: sampling and gradient ascent find peaks of about 1.027 in 3-D.
 NOISE_PEAK = 1.04
 
+# A bound on |d^2 noise / dx^2| along any axis, in noise units. Along x (y, z fixed) within
+# a cell, noise = A + u (B - A): A and B blend the two faces' corners (weights >= 0, sum 1),
+# each a gradient of two unit entries dotted with an offset in [-1, 1]^3, so |A|, |B| <= 2,
+# both linear in x with slopes |A'|, |B'| <= 1; so |noise''| = |u''(B - A) + 2 u'(B' - A')|
+# <= 4 |u''| + 4 u', at most 26.7559 over t in [0, 1] (u = 6t^5 - 15t^4 + 10t^3, whose u' and
+# u'' vanish at the lattice, so noise is C2 across it). Sampled, the largest is about 11.5.
+NOISE_CURVATURE = 26.76
+
 # Ken Perlin's reference permutation (improved noise, 2002).
 _PERLIN = np.array([
     151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225, 140, 36, 103, 30, 69, 142,
@@ -172,8 +180,7 @@ def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total
     total = np.zeros(rows.shape[1], dtype=dtype) if total is None else total.reshape(-1)
     for i in range(start, count if stop is None else min(stop, count)):
         s = 2.0 ** i
-        shift = _octave_offset(seed, i) if not drift else _octave_offset(seed, i) + drift * _octave_drift(seed, i)
-        n = _noise_rows(rows * s + shift[:, None], seed, dtype)
+        n = _octave_rows(rows, i, seed, dtype, drift)
         if absolute:
             n = np.abs(n)
         weight = 1.0 if i < n_full else frac  # a fractional octave fades in: no popping
@@ -181,13 +188,31 @@ def octave_sum(points, octaves, seed, dtype, absolute, start=0, stop=None, total
     return total.reshape(p.shape[:-1])
 
 
-def octave_peak(octaves, start=0):
-    """A bound on |sum of octaves ``start`` onwards| of turbulence or fractal noise:
-    NOISE_PEAK times the sum of their weights 1/2**i (a fractional last octave's scaled)."""
+def _octave_rows(rows, i, seed, dtype, drift):
+    """Octave i's noise (unweighted, signed) at axis-major coordinates ``rows`` (3, n)."""
+    shift = _octave_offset(seed, i) if not drift else _octave_offset(seed, i) + drift * _octave_drift(seed, i)
+    return _noise_rows(rows * 2.0 ** i + shift[:, None], seed, dtype)
+
+
+def octave_noise(points, i, seed, dtype=np.float64, drift=0.0):
+    """The noise of octave ``i`` of ``octave_sum`` at points (..., 3), before its |.| and its
+    weight: ``octave_sum``'s term i is weight / 2**i times this (its |.| for turbulence)."""
+    p = _check_points(points)
+    return _octave_rows(_rows(p), int(i), seed, dtype, drift).reshape(p.shape[:-1])
+
+
+def octave_weights(octaves):
+    """Each octave's weight in ``octave_sum`` (1/2**i, a fractional last octave's scaled by its fraction)."""
     o = _check_octaves(octaves)
     n_full = int(np.floor(o))
     weights = [1.0] * n_full + ([o - n_full] if o > n_full else [])
-    return NOISE_PEAK * sum(w / 2.0 ** i for i, w in enumerate(weights) if i >= start)
+    return [w / 2.0 ** i for i, w in enumerate(weights)]
+
+
+def octave_peak(octaves, start=0):
+    """A bound on |sum of octaves ``start`` onwards| of turbulence or fractal noise:
+    NOISE_PEAK times the sum of their weights 1/2**i (a fractional last octave's scaled)."""
+    return NOISE_PEAK * sum(octave_weights(octaves)[start:])
 
 
 def turbulence(points, octaves=4, seed=0, dtype=np.float64):

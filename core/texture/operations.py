@@ -15,6 +15,9 @@ scale to world units), its stage, its evaluation and what it means for the rende
   ``solid(st)``: whether D = 1 stays 1 (a bake leaves the hidden depths unevaluated).
 * ``split(st, q, ctx, first)``, for a position step: the step in two parts (see
   ``_warp_split``), so a sampler can drop points the rest cannot bring into the object.
+* ``cells(st, nodes, corners, widths, ctx)``, for a position step: bounds on the offset it
+  gives every point of each cell of a lattice (``_warp_cells``), from its values at the
+  cells' corners: the empty-space skipping of ``core.render.skip.fine``.
   ``keeps_zero``, for a density step: D = 0 stays 0 (then such a drop is exact).
   ``gradient``: it reads ``ctx.gradient`` at p (the sampler then looks the distance and
   the gradient up together, and a bake finds them on its lattice).
@@ -36,7 +39,7 @@ import numpy as np
 
 from . import dmf
 from ..plugin import Param, Registry
-from .noise import NOISE_PEAK, hash01, noise, octave_peak, octave_sum
+from .noise import NOISE_CURVATURE, NOISE_PEAK, hash01, noise, octave_noise, octave_peak, octave_sum, octave_weights
 
 AXES = {"x": 0, "y": 1, "z": 2}
 WARP_KINDS = ("noise", "turbulence", "fractal")
@@ -58,6 +61,7 @@ class Op:
     finest: object = lambda st: np.inf
     solid: object = lambda st: True
     split: object = None
+    cells: object = None
     keeps_zero: bool = False
     gradient: bool = False  # it reads the field's gradient at p (``ctx.gradient``: fur's normals)
     doc: str = ""
@@ -193,6 +197,52 @@ def _warp_split(st, p, ctx, first):
     return out, lo, hi, finish
 
 
+def _warp_cells(st, nodes, corners, widths, ctx):
+    """Per cell of a lattice: (lo, hi), each (cells, 3), bounding the offset this warp gives
+    any point of the cell. ``nodes`` (n, 3) are the cells' corners (world points),
+    ``corners(values at nodes) -> (min, max)`` over each cell's eight (``corners.count``
+    cells), ``widths`` the cells' world size (x, y, z).
+
+    Noise is C2 with |d2n/dx_i^2| <= ``NOISE_CURVATURE`` = M, so over a cell of widths w (in
+    noise units) it lies within M/8 sum_i w_i^2 of the trilinear blend of its corners (the
+    linear interpolation error bound h^2 M / 8, per axis of the tensor product; the blend
+    lies between the corners' least and largest). An octave i of frequency f has w_i =
+    widths f 2^i: each octave is bounded so while that margin stays below half the noise's
+    peak, the finer ones by their peak (``octave_peak``), as ``_warp_split`` does. Values are
+    found in float32 as ``_warp`` finds them, so ``SUM_MARGIN`` covers both roundings.
+    """
+    a = st["amplitude"] * st["sign"]
+    lo, hi = np.zeros((corners.count, 3)), np.zeros((corners.count, 3))
+    absolute = st["kind"] == "turbulence"
+    weights = [1.0] if st["kind"] == "noise" else octave_weights(st["octaves"])
+    drift = _drift(st, ctx)
+    w2 = float(np.sum((np.asarray(widths, dtype=np.float64) * st["frequency"]) ** 2))
+    for c, look in _warp_lookups(st, nodes, ctx).items():
+        s_lo = s_hi = 0.0
+        used = 0
+        for i, weight in enumerate(weights):
+            slack = NOISE_CURVATURE / 8 * w2 * 4.0 ** i + SUM_MARGIN
+            if slack > NOISE_PEAK / 2:
+                break
+            if st["kind"] == "noise":
+                v = noise(look + drift * _NOISE_DRIFT if drift else look, ctx.seed, np.float32)
+            else:
+                v = octave_noise(look, i, ctx.seed, np.float32, drift)
+            n_lo, n_hi = corners(v)
+            n_lo = np.maximum(n_lo - slack, -NOISE_PEAK)
+            n_hi = np.minimum(n_hi + slack, NOISE_PEAK)
+            if absolute:
+                n_lo, n_hi = np.where(n_lo * n_hi <= 0, 0.0, np.minimum(abs(n_lo), abs(n_hi))), \
+                    np.maximum(abs(n_lo), abs(n_hi))
+            s_lo, s_hi = s_lo + weight * n_lo, s_hi + weight * n_hi
+            used += 1
+        rest = NOISE_PEAK * sum(weights[used:]) + SUM_MARGIN
+        s_lo, s_hi = s_lo - (SUM_MARGIN if absolute else rest), s_hi + rest
+        lo[:, c], hi[:, c] = np.minimum(a * s_lo, a * s_hi), np.maximum(a * s_lo, a * s_hi)
+    box_lo, box_hi = _warp_box(st)  # the whole warp's range holds here too (turbulence's sum is >= 0)
+    return np.maximum(lo, box_lo), np.minimum(hi, box_hi)
+
+
 register(Op("warp", {
     "kind": Param("noise", kind="choice", choices=WARP_KINDS),
     "amplitude": Param(0.1, 0, 1e6, world="length", doc="largest offset, texture units", soft=(0, 2)),
@@ -206,7 +256,7 @@ register(Op("warp", {
                   doc="texture units per second (x, y, z) the noise pattern moves: flames rise with it"),
     "evolve": Param(0.0, 0, 1e3, label="Evolve", soft=(0, 8),
                     doc="noise cells per second the pattern changes by, with no net drift (flicker)"),
-}, "position", _warp, box=_warp_box, split=_warp_split,
+}, "position", _warp, box=_warp_box, split=_warp_split, cells=_warp_cells,
     bound=lambda st: _warp_peak(st) * np.sqrt(3 if st["axes"] == "xyz" else 1), finest=_warp_finest,
     shared=("frequency", "amplitude", "octaves", "flow", "evolve"),
     doc="noise (Fig. 4a), turbulence (fire, 4d) or fractal noise (4c) added to p; one axis: melting (4b)"))

@@ -1,0 +1,307 @@
+"""Empty-space skipping (Hart 1996, sphere tracing): how far from a point the density is surely 0.
+
+Two bounds on the distance from p to anywhere D can be non-zero, each kept as a float32
+grid on the field's cells and read at p's cell (``SkipBound``):
+
+* ``coarse``: any offset a texture's steps can make, at every point (its displacement box).
+* ``fine``: the offset a warp can make over each cell, from its noise at the cell's corners
+  (``core.texture.operations.Op.cells``). A fire's turbulence reaches its peak in few
+  places: where its first octaves are low, the lookups move less than the box says, and
+  most of a flame's envelope is found empty. It costs a pass over the cells near the
+  surface per frame, so the march asks for it when the frame has rays to save
+  (``worth_fine``), and takes the larger of the two.
+"""
+from __future__ import annotations
+
+import threading
+from types import SimpleNamespace
+
+import numpy as np
+
+from ..field.distance.band import edt_squared_band
+from ..field.grid import Grid, _window_min_axis, lattice_corner, swept_minimum
+from ..field.parallel import map_chunks
+from ..texture.chain import displacement_box
+from ..texture.operations import OPS
+
+_MEMO_LOCK = threading.Lock()
+
+
+class SkipBound:
+    """``skip(points)``, or ``skip.lattice((x, y, z))`` on every point of an axis-aligned
+    lattice at once (a bake's planes); ``outside`` off the field's grid. Read at its cell's
+    lowest corner, it changes between two points by at most their distance plus ``slack``,
+    a cell's diagonal (the march asks it no more often than that allows a jump). Where it
+    exceeds ``clear`` (0 for a distance; less where the bound also marks which cells hold
+    no density, ``fine``), D = 0 at the point itself. ``grid()`` builds the bound's grid on
+    first use (once, whatever the threads)."""
+
+    def __init__(self, build, slack, clear=0.0, outside=0.0):
+        self._build, self.slack, self.clear, self.outside = build, slack, clear, outside
+        self._grid = None
+        self._lock = threading.Lock()
+
+    def grid(self):
+        if self._grid is None:
+            with self._lock:
+                if self._grid is None:
+                    self._grid = self._build()
+        return self._grid
+
+    def __call__(self, p):
+        return self.grid().corner(p, outside=self.outside)
+
+    def lattice(self, axes):
+        return lattice_corner(self.grid(), axes, outside=self.outside)
+
+
+def coarse(field, boxes, r_outer, reach_out=0.0):
+    """The bound of any offset in the textures' displacement boxes, at every point.
+
+    D(p) > 0 needs the trilinear field below r_outer at q = p + b for an offset b in the
+    textures' displacement box B, so at a grid corner c of q's cell, which is exact there;
+    d is 1-Lipschitz, so for |x - p| <= t some point of p + B (widened by a cell) lies within
+    r_outer + t of the surface. ``swept_minimum`` G holds, at each voxel, the minimum of the
+    field over that box widened by three cells in all (the cells of p, of p + b and of its
+    nearest voxel), so every such point y has d(y) >= G - |h| (|h| the cell diagonal), at all
+    corners of p's cell: G at one of them (the lowest, one lookup) bounds the jump, and
+    t <= G(corner) - |h| - r_outer is safe. Density steps that read d at p itself and reach
+    ``reach_out`` beyond the surface (fur) need d(p) < reach_out: subtracting it too keeps
+    the jump safe. The grid of G minus all that is kept in float32, rounded down, so a
+    query is one lookup; it is shared by every medium of the field (``field.memo``).
+    """
+    grid = field.grid
+    key = (tuple(np.min([b[0] for b in boxes], axis=0)), tuple(np.max([b[1] for b in boxes], axis=0)))
+    slack = float(np.linalg.norm(grid.spacing))
+    below = r_outer + slack + reach_out
+
+    def bound():  # G - below on the voxels, rounded down to float32 (so still a lower bound)
+        if key not in field.memo:
+            field.memo[key] = swept_minimum(grid, key[0], key[1])
+        G = field.memo[key]
+        c = np.float32(below)
+        if c < below:
+            c = np.nextafter(c, np.float32(np.inf))
+        return Grid(np.nextafter(G.values - c, np.float32(-np.inf)), G.spacing, G.origin)
+
+    def build():
+        with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
+            if (key, below) not in field.memo:
+                field.memo[(key, below)] = bound()
+        return field.memo[(key, below)]
+    return SkipBound(build, slack)
+
+
+def refinable(texs):
+    """Whether ``fine`` can bound these (world-scaled) textures: each one's density steps keep
+    D = 0 (so D > 0 needs d(q) < r_outer), and some texture's first move offers ``cells``."""
+    def first_move(t):
+        return next((st for st in t["chain"] if OPS[st["op"]].stage == "position"), None)
+    keeps = all(OPS[st["op"]].keeps_zero for t in texs for st in t["chain"] if OPS[st["op"]].stage == "density")
+    return keeps and any((m := first_move(t)) is not None and OPS[m["op"]].cells is not None for t in texs)
+
+
+FINE_FROM = 1 / 16  # queries per cell of a field's grid from which ``fine`` pays for its pass
+
+
+def bound_for(md, queries):
+    """The skip bound for ``queries`` rays meeting medium ``md``'s box (a march) or lattice
+    points (a bake): the fine one where it pays for its pass (it saves samples along each;
+    measured, a 256 x 256 frame of the default scene and a 480 x 270 one of the pawn break
+    even, about a ray per 16 cells), else the coarse one."""
+    if md.fine_skip is not None and queries >= FINE_FROM * md.field.grid.values.size:
+        return md.fine_skip
+    return md.skip
+
+
+FINE_BAND = 8  # cell diagonals: how far the fine bound's distances are found (beyond: the band)
+
+
+def fine(field, texs, r_outer, seed, time, coarse_bound):
+    """A tighter ``SkipBound`` than ``coarse`` for textures whose first move bounds itself
+    per cell (``refinable``), built on first use (``fine_grid``). Its cells that may hold
+    density read less than a cell diagonal, -|h| (1 + 1e-6) and below; the others the
+    larger of the coarse bound and their distance to those less a diagonal, at least the
+    smallest spacing less the diagonal: ``clear`` lies between, and off the grid it reads
+    the former (nothing known there)."""
+    h = field.grid.spacing
+    diag = float(np.linalg.norm(h))
+    return SkipBound(lambda: fine_grid(field, texs, r_outer, seed, time, coarse_bound), coarse_bound.slack,
+                     clear=float(h.min()) / 2 - diag, outside=_held(diag))
+
+
+def _held(diag):
+    """What ``fine_grid`` writes in cells that may hold density: below -diag despite rounding."""
+    return float(np.nextafter(np.float32(-diag) * np.float32(1 + 1e-6), np.float32(-np.inf)))
+
+
+def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
+    """``fine``'s grid.
+
+    For each texture, every cell's offsets lie in a box (the first move's ``Op.cells``,
+    the later moves' displacement boxes added), so D > 0 in a cell needs the trilinear field
+    below r_outer somewhere in the cell moved by that box, so at one of the grid's nodes
+    there (the field is a blend of its cell's corners): a cell is empty where the least
+    node value over that range is >= r_outer. The box is the cell's own along one axis, the
+    one the texture moves lookups farthest along (a fire's z); along the other two the
+    displacement box's. Cells beyond the grid are found too, as far as the box can bring a
+    point in from (D = 0 where no lookup lands on the grid: ``soft_object``). Then from p
+    in a cell, every point of a non-empty cell is at least the distance between the two
+    cells' centres less one cell diagonal away: the exact distance transform of the
+    non-empty cells (``edt_squared_band``, out to ``FINE_BAND`` diagonals) less the
+    diagonal bounds the jump, and changes by at most a diagonal more than p moves, as the
+    coarse bound does. Returns the bound's grid.
+    """
+    grid, old = field.grid, coarse_bound.grid()
+    h = grid.spacing  # (z, y, x)
+    plans = [_plan(t, grid, seed, time) for t in texs]
+    glo = np.min([p.box[0] for p in plans], axis=0)  # index units, (z, y, x)
+    ghi = np.max([p.box[1] for p in plans], axis=0)
+    ext_lo = np.ceil(ghi - 1e-9).astype(int).clip(0)  # cells beyond the low faces a lookup can reach in from
+    ext_hi = np.ceil(-glo - 1e-9).astype(int).clip(0)
+    n = np.array(grid.shape)
+    m = n - 1 + ext_lo + ext_hi  # cells of the extended lattice per axis
+    V = np.asarray(grid.values, dtype=np.float32)
+    limit = r_outer + 1e-6 * (1 + abs(r_outer))  # the trilinear blend rounds by far less
+    cells = np.argwhere(_box_floor(V, ext_lo, m, _floor(glo), _ceil(ghi)) < limit)
+    k = cells - ext_lo  # grid cell indices (z, y, x), beyond the grid too
+    starts = list(range(0, len(k), SLAB_CELLS))
+    parts = map_chunks(lambda s: [_main_range(p, grid, k[s:s + SLAB_CELLS]) for p in plans], starts, threads=threads)
+    occupied = np.zeros(m, dtype=bool)
+    hit = np.zeros(len(k), dtype=bool)
+    for i, p in enumerate(plans):
+        n0 = np.concatenate([part[i][0] for part in parts]) if parts else np.zeros(0, int)
+        n1 = np.concatenate([part[i][1] for part in parts]) if parts else np.zeros(0, int)
+        lo, hi = _floor(p.box[0]), _ceil(p.box[1])
+        lo[p.main], hi[p.main], mm, el = 0, -1, m.copy(), ext_lo.copy()
+        mm[p.main], el[p.main] = n[p.main], 0  # along the main axis: the nodes themselves
+        W = np.moveaxis(_box_floor(V, el, mm, lo, hi), p.main, 0)
+        rest = np.delete(cells, p.main, axis=1)
+        hit |= _run_floor(W, n0, n1, rest) < limit
+    occupied[tuple(cells[hit].T)] = True
+    diag = float(np.linalg.norm(h))
+    dist = edt_squared_band(occupied, h, FINE_BAND * diag, root=True)
+    inner = tuple(slice(int(a), int(a) + int(c) - 1) for a, c in zip(ext_lo, n))
+    own = dist[inner] - np.float32(diag) * np.float32(1 + 1e-6)  # above the diagonal despite rounding
+    out = np.array(old.values, dtype=np.float32, copy=True)
+    cells = out[:-1, :-1, :-1]
+    np.maximum(cells, np.nextafter(own, np.float32(-np.inf)), out=cells)
+    cells[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
+    return Grid(out, old.spacing, old.origin)
+
+
+SLAB_CELLS = 1 << 15  # candidate cells a task: their corners' noise stays in cache
+
+
+def _floor(x):
+    return np.floor(np.asarray(x) - 1e-9).astype(int)
+
+
+def _ceil(x):
+    return np.ceil(np.asarray(x) + 1e-9).astype(int)
+
+
+def _box_floor(V, ext_lo, m, lo, hi):
+    """Per cell of the extended lattice (``m`` cells per axis, the grid's cell k at k +
+    ``ext_lo``): the least of ``V`` over the nodes k + lo .. k + 1 + hi (per axis, whole
+    numbers), +inf where none lies on the grid."""
+    out = V
+    for axis in range(3):
+        before = int(ext_lo[axis] - lo[axis])
+        after = int(m[axis] + 1 + hi[axis] - lo[axis] - before - out.shape[axis])
+        pad = [(0, 0)] * 3
+        pad[axis] = (max(before, 0), max(after, 0))
+        a = np.pad(out, pad, constant_values=np.inf) if before > 0 or after > 0 else out
+        sl = [slice(None)] * 3
+        sl[axis] = slice(max(-before, 0), a.shape[axis] - max(-after, 0))
+        out = _window_min_axis(a[tuple(sl)], axis, int(2 + hi[axis] - lo[axis]))
+    return out
+
+
+def _plan(tex, grid, seed, time):
+    """How one texture's cells are bounded: its first move's ``cells`` and context (None if it
+    has none), the box its later moves add, its whole displacement box (both in index units,
+    z, y, x) and its main axis (the box's longest)."""
+    moves = [(i, st) for i, st in enumerate(tex["chain"]) if OPS[st["op"]].stage == "position"]
+    first = None
+    lo, hi = np.zeros(3), np.zeros(3)
+    for n_move, (i, st) in enumerate(moves):
+        op = OPS[st["op"]]
+        if n_move == 0 and op.cells is not None:
+            first = (op, st, SimpleNamespace(seed=seed, index=i, time=time))
+        else:
+            a, b = op.box(st)
+            lo, hi = lo + a, hi + b
+    blo, bhi = displacement_box(tex)
+    box = (blo[::-1] / grid.spacing, bhi[::-1] / grid.spacing)
+    return SimpleNamespace(first=first, lo=lo[::-1] / grid.spacing, hi=hi[::-1] / grid.spacing, box=box,
+                           main=int(np.argmax(box[1] - box[0] + 1e-12 * np.arange(3))))
+
+
+_OFFSETS = np.array([(dz, dy, dx) for dz in (0, 1) for dy in (0, 1) for dx in (0, 1)])
+
+
+class _Corners:
+    """The min and max over each cell's eight corners of values given at the needed nodes
+    (``ids`` (8, cells): a corner a row, so the reductions run along whole rows)."""
+
+    def __init__(self, ids):
+        self.ids, self.count = ids, ids.shape[1]
+
+    def __call__(self, values):
+        v = np.asarray(values, dtype=np.float64).take(self.ids)
+        return v.min(axis=0), v.max(axis=0)
+
+
+def _corner_nodes(k):
+    """The nodes that are corners of cells ``k`` (z, y, x), each once, and each cell's eight
+    as indices into them (8, k): marked on the cells' box of nodes."""
+    base = k.min(axis=0)
+    shape = tuple(k.max(axis=0) - base + 2)
+    strides = np.array([shape[1] * shape[2], shape[2], 1])
+    flat = (k - base) @ strides
+    mark = np.zeros(int(np.prod(shape)), dtype=bool)
+    corners = (_OFFSETS @ strides)[:, None] + flat
+    mark[corners] = True
+    index = np.cumsum(mark) - 1
+    return np.argwhere(mark.reshape(shape)) + base, index[corners]
+
+
+def _main_range(plan, grid, k):
+    """The nodes (first, last) along the texture's main axis that lookups from grid cells
+    ``k`` (z, y, x; beyond the grid too) can land between, clamped to the grid (first >
+    last: none)."""
+    a, lo, hi = plan.main, plan.lo[plan.main], plan.hi[plan.main]
+    if plan.first is not None:
+        op, st, ctx = plan.first
+        nodes, ids = _corner_nodes(k)
+        off_lo, off_hi = op.cells(st, grid.index_to_world(nodes), _Corners(ids), grid.spacing[::-1], ctx)
+        lo = lo + off_lo[:, 2 - a] / grid.spacing[a]
+        hi = hi + off_hi[:, 2 - a] / grid.spacing[a]
+    n0 = np.maximum(k[:, a] + _floor(lo), 0)
+    n1 = np.minimum(k[:, a] + 1 + _ceil(hi), grid.shape[a] - 1)
+    return n0, n1
+
+
+def _run_floor(W, n0, n1, rest):
+    """min over W[n0 .. n1, rest] per row (W's axis 0 the run's): each run as two
+    overlapping windows of a power of two, the window mins found by doubling, a level at a
+    time (two copies of W alive); +inf where the run is empty."""
+    out = np.full(len(n0), np.inf, dtype=np.float32)
+    size = n1 - n0 + 1
+    valid = size > 0
+    level = np.zeros(len(n0), dtype=int)
+    level[valid] = np.floor(np.log2(size[valid])).astype(int)
+    top = int(level[valid].max()) if valid.any() else -1
+    cur = W
+    r1, r2 = rest[:, 0], rest[:, 1]
+    for lv in range(top + 1):
+        rows = np.flatnonzero(valid & (level == lv))
+        if rows.size:
+            a = cur[n0[rows], r1[rows], r2[rows]]
+            b = cur[n1[rows] - (1 << lv) + 1, r1[rows], r2[rows]]
+            out[rows] = np.minimum(a, b)
+        if lv < top:
+            w = 1 << lv
+            cur = np.minimum(cur[:-w], cur[w:])
+    return out
