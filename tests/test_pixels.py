@@ -117,6 +117,11 @@ def _ball(p):
     return D, np.repeat(D[:, None], 3, axis=1)
 
 
+def _split_from(monkeypatch, rays):
+    monkeypatch.setattr(march_module, "PARALLEL_FROM", rays)
+    monkeypatch.setattr(march_module, "THREADED_FROM", rays)
+
+
 @pytest.fixture(params=["threads", "processes"])
 def tiles(request, monkeypatch):
     """The march's tiles on threads, or (Linux) on forked processes."""
@@ -127,7 +132,7 @@ def tiles(request, monkeypatch):
 
 
 def test_tiles_give_the_same_image_as_one(monkeypatch, tiles):
-    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    _split_from(monkeypatch, 16)
     o, d, tn, tf = _rays(999)
     a, sa = march(o, d, tn, tf, _ball, 0.05, threads=1)
     b, sb = march(o, d, tn, tf, _ball, 0.05, threads=2)
@@ -136,7 +141,7 @@ def test_tiles_give_the_same_image_as_one(monkeypatch, tiles):
 
 
 def test_only_rays_that_meet_the_box_count_towards_threading(monkeypatch):
-    monkeypatch.setattr(march_module, "PARALLEL_FROM", 100)
+    _split_from(monkeypatch, 100)
     monkeypatch.setattr(processes, "_ALLOWED", [False])
     o, d, tn, tf = _rays(400)
     tf[60:] = tn[60:]  # only 60 rays meet the box: one thread, the caller's
@@ -161,7 +166,7 @@ def test_forked_tiles_run_in_the_caller_and_a_child_and_leave_none(monkeypatch, 
     """Past PARALLEL_FROM rays meeting the box, one tile runs in the caller, the other in a
     forked child (each writes its process id as it samples); below it, the caller alone. No
     child is left afterwards."""
-    monkeypatch.setattr(march_module, "PARALLEL_FROM", 100)
+    _split_from(monkeypatch, 100)
     monkeypatch.setattr(processes, "_ALLOWED", [True])
     log = tmp_path / "pids"
 
@@ -184,7 +189,7 @@ def test_forked_tiles_run_in_the_caller_and_a_child_and_leave_none(monkeypatch, 
 
 
 def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypatch, tiles, tmp_path):
-    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    _split_from(monkeypatch, 16)
     o, d, tn, tf = _rays(4000)
     caller, seen = threading.get_ident(), []
     log = tmp_path / "calls"
@@ -212,7 +217,7 @@ def test_tiles_report_progress_in_the_callers_thread_and_stop_on_cancel(monkeypa
 
 
 def test_an_error_in_one_tile_reaches_the_caller(monkeypatch, tiles):
-    monkeypatch.setattr(march_module, "PARALLEL_FROM", 16)
+    _split_from(monkeypatch, 16)
     o, d, tn, tf = _rays(500)
 
     def bad(p):

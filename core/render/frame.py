@@ -222,7 +222,8 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     boxes = [md.field.grid.bounds() for md in mds]
     cam = checked.get("camera") or auto_camera(*_union([md.field.view for md in mds]))
     W, H = checked["image"]["width"], checked["image"]["height"]
-    jit = pixel_jitter(W * H, int(checked.get("seed", 0))) if m.get("jitter", True) else None
+    seed = int(checked.get("seed", 0))
+    jitter = m.get("jitter", True)  # per pixel marched (adaptive pixels march some)
     eps = float(m.get("epsilon", 1e-3))
     rest = later(progress, done)
     stats = {"samples": 0, "skipped": 0, "steps": 0}
@@ -231,8 +232,8 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         a, b = share
         tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
         org, dirs = camera_rays(cam, W, H, idx)
-        rgba, st = march_media(org, dirs, mds, None if jit is None else jit[slice(None) if idx is None else idx],
-                               m.get("skip", True), eps, progress=tick)
+        jit = pixel_jitter(W * H if idx is None else idx, seed) if jitter else None
+        rgba, st = march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick)
         for key in stats:
             stats[key] += st[key]
         return rgba

@@ -39,10 +39,8 @@ from ..field.parallel import THREADS
 FOV = 40.0  # a perspective camera's vertical field of view (degrees) unless it says
 ORTHO_SIZE = 2.0  # an orthographic camera's vertical extent (world units) unless it says
 
-def camera_rays(camera, width, height, pixels=None):
-    """Ray origins and unit directions (H*W, 3), row 0 at the top of the image; with
-    ``pixels`` (row-major indices) only those pixels' rays, in that order. A perspective
-    camera's origins are one point broadcast (read-only)."""
+def _basis(camera):
+    """A camera's position and unit forward, right and up vectors."""
     pos = np.asarray(camera["position"], dtype=np.float64)
     target = np.asarray(camera["target"], dtype=np.float64)
     up = np.asarray(camera.get("up", (0.0, 0.0, 1.0)), dtype=np.float64)
@@ -54,7 +52,14 @@ def camera_rays(camera, width, height, pixels=None):
     if not np.linalg.norm(right) > 1e-12:
         raise ValueError("camera up must not be parallel to its viewing direction")
     right /= np.linalg.norm(right)
-    true_up = np.cross(right, fwd)
+    return pos, fwd, right, np.cross(right, fwd)
+
+
+def camera_rays(camera, width, height, pixels=None):
+    """Ray origins and unit directions (H*W, 3), row 0 at the top of the image; with
+    ``pixels`` (row-major indices) only those pixels' rays, in that order. A perspective
+    camera's origins are one point broadcast (read-only)."""
+    pos, fwd, right, true_up = _basis(camera)
     aspect = width / height
     if pixels is None:
         rows, cols = np.arange(height)[:, None], np.arange(width)[None, :]
@@ -138,10 +143,13 @@ def _ray_box(origins, dirs, lo, hi):
     return np.maximum(tmin, 0.0), tmax
 
 
-# Rays that meet the box: below, one thread. Two tiles' small arrays mostly wait for the GIL:
-# at 28k-47k such rays two threads took 0.96-1.09x one's time (and up to 1.44x on a bad run),
-# at 61k 0.85x, at 1080p's 0.6-0.8M 0.64x (bench figures, docs/benchmarks.md).
-PARALLEL_FROM = 50_000
+# Rays that meet the box from which a march splits into tiles (below, the caller marches
+# them all): forked tiles pay from about 40k (1.2x one process at 40k, 1.3x at 80k, 1.5x at
+# 160k: fork and copy-on-write cost milliseconds), threaded ones, whose small arrays mostly
+# wait for the GIL, only from about 200k (0.5x at 40k, 0.7x at 80k, even at 160k; 1.6x at
+# 1080p's 0.7M). Measured on the pawn's fire, docs/benchmarks.md.
+PARALLEL_FROM = 40_000
+THREADED_FROM = 200_000
 
 
 SAMPLE_CHUNK = 1 << 16  # points per sampler call: its temporaries (fur's normals: 4x that) stay bounded
@@ -189,10 +197,11 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     stride = step if stride is None else max(float(stride), step)
     j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
     args = (sample, dense or sample, step, stride, skip, epsilon, sigma, max_steps)
-    if threads < 2 or np.count_nonzero(t_near < t_far) < PARALLEL_FROM:
+    forked = processes.enabled()
+    if threads < 2 or np.count_nonzero(t_near < t_far) < (PARALLEL_FROM if forked else THREADED_FROM):
         return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
     tiles = [slice(i, None, threads) for i in range(threads)]
-    if processes.enabled():  # the tiles write their rays' rgba straight into the caller's memory
+    if forked:  # the tiles write their rays' rgba straight into the caller's memory
         rgba = processes.shared_array((n, 4))
 
         def tile(i, report):

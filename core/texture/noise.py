@@ -250,10 +250,12 @@ def hash01(cells, seed=0, k=3):
     return np.stack(out, axis=-1)
 
 
-def pixel_jitter(n, seed):
-    """Deterministic per-pixel offsets in [0, 1): an integer hash of (pixel index, seed)."""
+def pixel_jitter(pixels, seed):
+    """Deterministic per-pixel offsets in [0, 1): an integer hash of (pixel index, seed), for
+    ``pixels`` (flat indices), or for pixels 0 .. n - 1 given a count n."""
+    idx = np.arange(pixels, dtype=np.uint64) if np.ndim(pixels) == 0 else np.asarray(pixels).astype(np.uint64)
     with np.errstate(over="ignore"):  # wrapping multiplication is the point of the hash
-        x = np.arange(n, dtype=np.uint64) + np.uint64(seed % (1 << 32)) * np.uint64(0x9E3779B97F4A7C15)
+        x = idx + np.uint64(seed % (1 << 32)) * np.uint64(0x9E3779B97F4A7C15)
         x ^= x >> np.uint64(33)
         x *= np.uint64(0xFF51AFD7ED558CCD)
         x ^= x >> np.uint64(33)
