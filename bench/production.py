@@ -1,6 +1,6 @@
 """Production frames: core's marcher against Cycles rendering the baked volume, one run.
 
-    python bench/production.py [--width 1920 --height 1080] [--samples 16] [--preset fire] [--runs 2]
+    python bench/production.py [--width 1920 --height 1080] [--samples 16] [--preset fire] [--runs 3]
 
 Needs the bpy module (``pip install bpy==5.0.1``). The chess pawn on fire, framed by the same
 camera on both sides (core's automatic camera, given to Blender as a scene camera): core
@@ -8,7 +8,9 @@ renders the frame (the whole render call timed; the field is built first and tim
 marching every pixel, then with adaptive pixels (``march.adaptive``: its levels chosen by
 core, and two levels), core bakes the
 volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
-samples (timed, no denoising, transparent film); each side timed best of ``--runs``. Prints
+samples (timed, no denoising, transparent film); each side timed best of ``--runs``, core's
+three renders and Cycles' one taking turns (the machines are shared: a slow spell then
+slows both sides alike). Prints
 a table with the times, their ratio and the mean |RGB| between each core image and Cycles'.
 """
 from __future__ import annotations
@@ -69,8 +71,8 @@ def main():
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--preset", default="fire")
     ap.add_argument("--tolerance", type=float, default=0.02, help="the adaptive row's march.adaptive.tolerance")
-    ap.add_argument("--runs", type=int, default=2, help="each side's best of this many (the first Cycles render "
-                    "also loads its kernels and builds the volume's BVH; core's first fills its memory)")
+    ap.add_argument("--runs", type=int, default=3, help="each side's best of this many, taking turns (the first "
+                    "Cycles render also loads its kernels and builds the volume's BVH; core's first fills its memory)")
     args = ap.parse_args()
     import bpy
     bpy.utils.expose_bundled_modules()
@@ -80,18 +82,8 @@ def main():
              "image": {"width": args.width, "height": args.height, "background": None}}
     cache = FieldCache()
     t = time.perf_counter()
-    render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)  # builds the field
+    cam_info = render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)[1]["camera"]  # builds the field
     t_field = time.perf_counter() - t
-    cores = {}  # mode -> (image, seconds: the whole render call, its field cached)
-    for ad in (None, {"tolerance": args.tolerance}, {"tolerance": args.tolerance, "levels": 2}):
-        times = []
-        for _ in range(args.runs):
-            t = time.perf_counter()
-            img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
-            times.append(time.perf_counter() - t)
-        mode = "every pixel" if ad is None else (f"adaptive {args.tolerance:g}, {info['adaptive_levels']} levels"
-                                                 + ("" if "levels" in ad else " (auto)"))
-        cores[mode] = (img, min(times), info["pixels_marched"] / (args.width * args.height))
     t = time.perf_counter()
     bk = prepare(scene, cache=cache)
     d = tempfile.mkdtemp()
@@ -112,7 +104,7 @@ def main():
     vol.materials.append(mat)
     ob = bpy.data.objects.new("bake", vol)
     sc.collection.objects.link(ob)
-    cam = blender_camera(bpy, info["camera"], args.width, args.height)
+    cam = blender_camera(bpy, cam_info, args.width, args.height)
     sc.collection.objects.link(cam)
     sc.camera = cam
     sc.render.engine = "CYCLES"
@@ -124,8 +116,19 @@ def main():
     sc.render.resolution_percentage = 100
     sc.render.image_settings.file_format = "OPEN_EXR"
     sc.render.filepath = os.path.join(d, "cycles.exr")
+
+    modes = [None, {"tolerance": args.tolerance}, {"tolerance": args.tolerance, "levels": 2}]
+    cores = {}  # mode -> (image, best seconds: the whole render call, its field cached, share marched)
     t_cycles = np.inf
-    for _ in range(args.runs):
+    for _ in range(args.runs):  # core's modes and Cycles take turns, so a change in the machine's speed hits both
+        for ad in modes:
+            t = time.perf_counter()
+            img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+            took = time.perf_counter() - t
+            mode = "every pixel" if ad is None else (f"adaptive {args.tolerance:g}, {info['adaptive_levels']} levels"
+                                                     + ("" if "levels" in ad else " (auto)"))
+            best = cores.get(mode, (None, np.inf))[1]
+            cores[mode] = (img, min(best, took), info["pixels_marched"] / (args.width * args.height))
         t = time.perf_counter()
         bpy.ops.render.render(write_still=True)
         t_cycles = min(t_cycles, time.perf_counter() - t)
