@@ -21,14 +21,18 @@ from .march import march, ray_box
 from .skip import bound_for
 
 
-def _intervals(org, dirs, boxes):
-    """(t_near, t_far), each (n, objects): a miss is (inf, -inf)."""
+def _intervals(org, dirs, boxes, among=None):
+    """(t_near, t_far), each (n, objects): a miss is (inf, -inf). ``among``: the only rays
+    that can meet the boxes (indices; the rest miss)."""
     n, k = len(dirs), len(boxes)
     tn, tf = np.full((n, k), np.inf), np.full((n, k), -np.inf)
+    if among is not None:
+        org, dirs = _rows(org, among), dirs[among]
     for i, (lo, hi) in enumerate(boxes):
         a, b = ray_box(org, dirs, np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
-        hit = a < b
-        tn[hit, i], tf[hit, i] = a[hit], b[hit]
+        hit = np.flatnonzero(a < b)
+        at = hit if among is None else among[hit]
+        tn[at, i], tf[at, i] = a[hit], b[hit]
     return tn, tf
 
 
@@ -121,7 +125,7 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
     rooms = [(np.maximum(np.asarray(md.field.room[0], dtype=np.float64), g[0]),
               np.minimum(np.asarray(md.field.room[1], dtype=np.float64), g[1])) for md, g in zip(media, grids)]
     gn, gf = _intervals(org, dirs, grids)
-    rn, rf = _intervals(org, dirs, rooms)
+    rn, rf = _intervals(org, dirs, rooms, np.flatnonzero((gn < gf).any(axis=1)))  # a room lies in its grid
     bounds = [bound_for(md, np.count_nonzero(gn[:, i] < gf[:, i])) for i, md in enumerate(media)]
     if skip:  # built here, once, before a march threads or forks its tiles
         for bound in bounds:
