@@ -4,7 +4,7 @@ A march is thousands of NumPy calls on arrays of tens of thousands of rays; two 
 running them take turns on the GIL at every call, and on a frame's later, smaller passes
 gain little (1.0-1.5x on two cores, against 1.8-1.9x for the same halves in two
 processes). A forked child inherits the medium as it is (field, sampler, bounds: nothing
-is pickled but the result), works one item and sends it back down a pipe.
+is pickled but the result), works one item and sends back what it returns.
 
 Forking is used only where it is safe and asked for (``enabled``): on Linux, unless
 ``HYPERTEXTURE_PROCESSES=0`` or ``use(False)`` (the add-on's interactive sessions: a
@@ -13,13 +13,13 @@ not a risk worth taking). Elsewhere the caller uses threads.
 """
 from __future__ import annotations
 
+import mmap
 import os
 import pickle
 import select
 import signal
 import sys
 import warnings
-import mmap
 
 import numpy as np
 

@@ -120,10 +120,10 @@ FINE_BAND = 8  # cell diagonals: how far the fine bound's distances are found (b
 def fine(field, texs, r_outer, seed, time, coarse_bound):
     """A tighter ``SkipBound`` than ``coarse`` for textures whose first move bounds itself
     per cell (``refinable``), built on first use (``fine_grid``). Its cells that may hold
-    density read less than a cell diagonal, -|h| (1 + 1e-6) and below; the others the
-    larger of the coarse bound and their distance to those less a diagonal, at least the
-    smallest spacing less the diagonal: ``clear`` lies between, and off the grid it reads
-    the former (nothing known there)."""
+    density read minus a cell diagonal or less (-|h| (1 + 1e-6), rounded down); the others
+    the larger of the coarse bound and their distance to those less a diagonal, so at least
+    the smallest spacing less the diagonal: ``clear`` lies half a spacing below that, and
+    off the grid it reads as a cell that may hold density (nothing is known there)."""
     h = field.grid.spacing
     diag = float(np.linalg.norm(h))
     return SkipBound(lambda: fine_grid(field, texs, r_outer, seed, time, coarse_bound), coarse_bound.slack,
@@ -184,9 +184,9 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     inner = tuple(slice(int(a), int(a) + int(c) - 1) for a, c in zip(ext_lo, n))
     own = dist[inner] - np.float32(diag) * np.float32(1 + 1e-6)  # above the diagonal despite rounding
     out = np.array(old.values, dtype=np.float32, copy=True)
-    cells = out[:-1, :-1, :-1]
-    np.maximum(cells, np.nextafter(own, np.float32(-np.inf)), out=cells)
-    cells[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
+    body = out[:-1, :-1, :-1]  # a point's cell is read at its lowest corner: the last planes are never read
+    np.maximum(body, np.nextafter(own, np.float32(-np.inf)), out=body)
+    body[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
     return Grid(out, old.spacing, old.origin)
 
 

@@ -15,12 +15,12 @@ scale to world units), its stage, its evaluation and what it means for the rende
   ``solid(st)``: whether D = 1 stays 1 (a bake leaves the hidden depths unevaluated).
 * ``split(st, q, ctx, first)``, for a position step: the step in two parts (see
   ``_warp_split``), so a sampler can drop points the rest cannot bring into the object.
-* ``cells(st, nodes, corners, widths, ctx)``, for a position step: bounds on the offset it
-  gives every point of each cell of a lattice (``_warp_cells``), from its values at the
-  cells' corners: the empty-space skipping of ``core.render.skip.fine``.
   ``keeps_zero``, for a density step: D = 0 stays 0 (then such a drop is exact).
   ``gradient``: it reads ``ctx.gradient`` at p (the sampler then looks the distance and
   the gradient up together, and a bake finds them on its lattice).
+* ``cells(st, nodes, corners, widths, ctx)``, for a position step: bounds on the offset it
+  gives every point of each cell of a lattice (``_warp_cells``), from its values at the
+  cells' corners: the empty-space skipping of ``core.render.skip.fine``.
 
 ``ctx`` carries ``p`` (the sample points), ``seed``, ``index`` (the step's position in the
 chain), ``distance(points)`` and ``gradient(points)`` of the object's field. To add an
