@@ -226,3 +226,47 @@ def test_an_error_in_one_tile_reaches_the_caller(monkeypatch, tiles):
         return _ball(p)
     with pytest.raises(FloatingPointError, match="sampler failed"):
         march(o, d, tn, tf, bad, 0.05, threads=2)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked tiles are Linux's")
+@pytest.mark.parametrize("adaptive", [None, {"tolerance": 0.02, "levels": 2}])
+def test_a_frame_s_pixels_in_forked_tiles_are_the_same_image(monkeypatch, adaptive):
+    """Past FORK_PIXELS a frame's pixels are split into tiles marched in forked processes
+    (rays, boxes and march each): the same bits and counts as one process."""
+    import core.render.frame as frame_module
+    scene = {"image": {"width": 64, "height": 48}, "field": {"resolution": 32}, "march": {"adaptive": adaptive}}
+    monkeypatch.setattr(processes, "_ALLOWED", [False])
+    a, ia = render(scene)
+    monkeypatch.setattr(processes, "_ALLOWED", [True])
+    monkeypatch.setattr(frame_module, "FORK_PIXELS", 100)
+    calls = []
+    real = processes.fork_map
+    monkeypatch.setattr(processes, "fork_map", lambda *x, **k: calls.append(1) or real(*x, **k))
+    b, ib = render(scene)
+    assert calls and np.array_equal(a, b)
+    assert (ia["samples"], ia["pixels_marched"]) == (ib["samples"], ib["pixels_marched"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked tiles are Linux's")
+def test_a_cancel_stops_a_frame_s_forked_tiles(monkeypatch):
+    import core.render.frame as frame_module
+    monkeypatch.setattr(processes, "_ALLOWED", [True])
+    monkeypatch.setattr(frame_module, "FORK_PIXELS", 100)
+    seen = []
+
+    def progress(f):
+        seen.append(f)
+        if len(seen) == 4:
+            raise Cancelled()
+    pids = []
+    spawn = processes._spawn
+    monkeypatch.setattr(processes, "_spawn", lambda *a: (lambda got: pids.append(got[0]) or got)(spawn(*a)))
+    from core.field.cache import FieldCache
+    scene, cache = {"image": {"width": 96, "height": 96}, "field": {"resolution": 32}}, FieldCache()
+    render({**scene, "image": {"width": 8, "height": 8}}, cache=cache)  # the field first: the reports are the march's
+    with pytest.raises(Cancelled):
+        render(scene, cache=cache, progress=progress)
+    assert pids
+    for pid in pids:  # every child killed and reaped
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)

@@ -80,7 +80,7 @@ def test_regions_cover_the_whole_band(name):
     inband = truth <= band
     assert inband.sum() > 1000
     np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-6 * h)
-    assert np.all(d[~inband] == np.float32(band))
+    assert_beyond_band(d[~inband], truth[~inband], band, h)
 
 
 def test_regions_cover_the_band_of_the_teapot():
@@ -161,7 +161,14 @@ def test_regions_cover_the_band_of_random_soups(seed, n, layout):
     truth = brute_all(v, f, g)
     inband = truth <= band
     np.testing.assert_allclose(d[inband], truth[inband], rtol=1e-6, atol=1e-6 * h)
-    assert np.all(d[~inband] == np.float32(band))
+    assert_beyond_band(d[~inband], truth[~inband], band, h)
+
+
+def assert_beyond_band(d, truth, band, h):
+    """Beyond the band a voxel holds the band itself, or, past it by less than float32's
+    rounding of the comparison (seed 653310 of the soups: 2e-9), its exact distance."""
+    exact = np.isclose(d, truth, rtol=1e-6, atol=1e-6 * h) & (truth <= band * (1 + 1e-6))
+    assert np.all((d == np.float32(band)) | exact)
 
 
 def test_both_pair_distance_kernels_match_an_independent_reference():

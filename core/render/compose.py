@@ -21,18 +21,14 @@ from .march import march, ray_box
 from .skip import bound_for
 
 
-def _intervals(org, dirs, boxes, among=None):
-    """(t_near, t_far), each (n, objects): a miss is (inf, -inf). ``among``: the only rays
-    that can meet the boxes (indices; the rest miss)."""
+def _intervals(org, dirs, boxes):
+    """(t_near, t_far), each (n, objects): a miss is (inf, -inf)."""
     n, k = len(dirs), len(boxes)
     tn, tf = np.full((n, k), np.inf), np.full((n, k), -np.inf)
-    if among is not None:
-        org, dirs = _rows(org, among), dirs[among]
     for i, (lo, hi) in enumerate(boxes):
         a, b = ray_box(org, dirs, np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
-        hit = np.flatnonzero(a < b)
-        at = hit if among is None else among[hit]
-        tn[at, i], tf[at, i] = a[hit], b[hit]
+        hit = a < b
+        tn[hit, i], tf[hit, i] = a[hit], b[hit]
     return tn, tf
 
 
@@ -116,16 +112,17 @@ def _rows(org, rays):
     return org[rays]
 
 
-def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress=None):
+def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress=None, threads=None):
     """March rays through several objects' media (``core.render.frame.Medium``): rgba (n, 4)
-    premultiplied, and stats. ``skip``: use the media's empty-space skipping bounds."""
+    premultiplied, and stats. ``skip``: use the media's empty-space skipping bounds;
+    ``threads``: each march's (``core.render.march.march``)."""
     n = len(dirs)
     jit = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
     grids = [md.field.grid.bounds() for md in media]
     rooms = [(np.maximum(np.asarray(md.field.room[0], dtype=np.float64), g[0]),
               np.minimum(np.asarray(md.field.room[1], dtype=np.float64), g[1])) for md, g in zip(media, grids)]
     gn, gf = _intervals(org, dirs, grids)
-    rn, rf = _intervals(org, dirs, rooms, np.flatnonzero((gn < gf).any(axis=1)))  # a room lies in its grid
+    rn, rf = _intervals(org, dirs, rooms)
     bounds = [bound_for(md, np.count_nonzero(gn[:, i] < gf[:, i])) for i, md in enumerate(media)]
     if skip:  # built here, once, before a march threads or forks its tiles
         for bound in bounds:
@@ -158,15 +155,14 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
                 i = members[0]
                 rgba, st = march(_rows(org, rays), dirs[rays], gn[rays, i], gf[rays, i], md.sample, md.step,
                                  bounds[i] if skip else None, jit[rays], epsilon, md.sigma, progress=tick,
-                                 stride=md.stride, dense=md.dense)
+                                 stride=md.stride, dense=md.dense, threads=threads)
             else:
                 ms = [media[i] for i in members]
                 boxes = [grids[i] for i in members]
                 t0, t1 = rn[rays][:, members].min(axis=1), rf[rays][:, members].max(axis=1)
                 rgba, st = march(_rows(org, rays), dirs[rays], t0, t1, mixed(ms, boxes), min(md.step for md in ms),
                                  mixed_skip([bounds[i] for i in members], boxes) if skip else None, jit[rays],
-                                 epsilon, progress=tick,
-                                 stride=min(md.stride for md in ms))
+                                 epsilon, progress=tick, stride=min(md.stride for md in ms), threads=threads)
             front = 1.0 - out[rays, 3:4]
             out[rays] += front * rgba
             stats = {"samples": stats["samples"] + st["samples"], "skipped": stats["skipped"] + st["skipped"],

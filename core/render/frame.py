@@ -16,15 +16,16 @@ from ..description.schema import validate
 from ..field.build import Field, build_field, combine_needs, radii, reach, world_textures
 from ..field.cache import FieldCache, fingerprint
 from ..field.grid import axis_lipschitz, gradient as field_gradient, sample_gradient
-from ..field.parallel import available_memory
+from ..field import processes
+from ..field.parallel import THREADS, available_memory
 from ..field.sources import cached_source, texture_unit
 from ..texture.chain import displacement_bound, displacement_box, finest_length, surface_reach
 from ..texture.noise import pixel_jitter
 from ..texture.sampler import make_sampler, splits
 from .compose import march_media
-from .march import auto_camera, camera_rays, pixel_size
+from .march import PARALLEL_FROM, auto_camera, camera_rays, pixel_size
 from .pixels import auto_levels, check_adaptive, refine
-from .skip import coarse, fine, refinable
+from .skip import bound_for, coarse, fine, refinable
 
 
 class Cancelled(Exception):
@@ -228,12 +229,19 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     rest = later(progress, done)
     stats = {"samples": 0, "skipped": 0, "steps": 0}
 
+    def march_tile(pix, tick, threads=None):  # pix: flat pixel indices, or None for all
+        org, dirs = camera_rays(cam, W, H, pix)
+        jit = pixel_jitter(W * H if pix is None else pix, seed) if jitter else None
+        return march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick, threads=threads)
+
     def march_pixels(idx, share=(0.0, 1.0)):  # idx: flat pixel indices, or None for all
         a, b = share
         tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
-        org, dirs = camera_rays(cam, W, H, idx)
-        jit = pixel_jitter(W * H if idx is None else idx, seed) if jitter else None
-        rgba, st = march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick)
+        count = W * H if idx is None else len(idx)
+        if processes.enabled() and THREADS > 1 and count >= FORK_PIXELS:
+            rgba, st = _forked_pixels(march_tile, mds, W * H, idx, tick)
+        else:
+            rgba, st = march_tile(idx, tick)
         for key in stats:
             stats[key] += st[key]
         return rgba
@@ -269,6 +277,30 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
             "pixels_marched": marched, "adaptive_levels": levels, "camera": cam, "objects": each}
     del info["name"]
     return img.astype(np.float32, copy=False), info
+
+
+FORK_PIXELS = 2 * PARALLEL_FROM  # pixels a call marches from which tiles of them fork (about half meet the box)
+
+
+def _forked_pixels(march_tile, mds, total, idx, tick):
+    """``march_tile`` over the pixels (flat indices ``idx``, None: all ``total``) in ``THREADS``
+    interleaved tiles of them, each in its own process but the first (``core.field.processes``):
+    the rays' setup (their directions and boxes) and every object's march split with them.
+    The skip bounds a tile may ask for are built first, here, once. Returns (rgba, stats)."""
+    pix = np.arange(total) if idx is None else np.asarray(idx)
+    for md in mds:
+        md.skip.grid()
+        if bound_for(md, len(pix) // THREADS) is not md.skip:
+            md.fine_skip.grid()
+    rgba = processes.shared_array((len(pix), 4))
+    tiles = [slice(i, None, THREADS) for i in range(THREADS)]
+
+    def tile(i, report):
+        rgba[tiles[i]], st = march_tile(pix[tiles[i]], report, threads=1)
+        return st
+    parts = processes.fork_map(tile, range(THREADS), tick)
+    return rgba, {"samples": sum(st["samples"] for st in parts), "skipped": sum(st["skipped"] for st in parts),
+                  "steps": max(st["steps"] for st in parts)}
 
 
 def render_frames(scene, cache=None, frames=None, progress=None):

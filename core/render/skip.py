@@ -18,13 +18,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..field.cache import fingerprint
 from ..field.distance.band import edt_squared_band
 from ..field.grid import Grid, _window_min_axis, lattice_corner, swept_minimum
 from ..field.parallel import map_chunks
 from ..texture.chain import displacement_box
 from ..texture.operations import OPS
 
-_MEMO_LOCK = threading.Lock()
+_MEMO_LOCK, _FINE_LOCK = threading.Lock(), threading.Lock()
 
 
 class SkipBound:
@@ -126,8 +127,21 @@ def fine(field, texs, r_outer, seed, time, coarse_bound):
     off the grid it reads as a cell that may hold density (nothing is known there)."""
     h = field.grid.spacing
     diag = float(np.linalg.norm(h))
-    return SkipBound(lambda: fine_grid(field, texs, r_outer, seed, time, coarse_bound), coarse_bound.slack,
-                     clear=float(h.min()) / 2 - diag, outside=_held(diag))
+    key = ("fine", fingerprint([t["chain"] for t in texs]), float(r_outer), int(seed), float(time))
+
+    def build():  # kept on the field for the last few frames asked: a frame rendered again, or baked, reuses it
+        with _FINE_LOCK:  # not the coarse bound's lock, which its build takes
+            if key not in field.memo:
+                field.memo[key] = fine_grid(field, texs, r_outer, seed, time, coarse_bound)
+                kept = field.memo.setdefault("fine kept", [])
+                kept.append(key)
+                while len(kept) > FINE_KEPT:
+                    field.memo.pop(kept.pop(0), None)
+            return field.memo[key]
+    return SkipBound(build, coarse_bound.slack, clear=float(h.min()) / 2 - diag, outside=_held(diag))
+
+
+FINE_KEPT = 4  # fine grids a field keeps (each one float32 a voxel)
 
 
 def _held(diag):
