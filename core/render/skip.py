@@ -141,7 +141,7 @@ def fine(field, texs, r_outer, seed, time, coarse_bound):
     return SkipBound(build, coarse_bound.slack, clear=float(h.min()) / 2 - diag, outside=_held(diag))
 
 
-FINE_KEPT = 4  # fine grids a field keeps (each one float32 a voxel)
+FINE_KEPT = 2  # fine grids a field keeps (each a float32 a voxel): a frame rendered again, and its bake
 
 
 def _held(diag):
