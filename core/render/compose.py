@@ -112,10 +112,11 @@ def _rows(org, rays):
     return org[rays]
 
 
-def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress=None, threads=None):
+def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress=None, threads=None, bounds=None):
     """March rays through several objects' media (``core.render.frame.Medium``): rgba (n, 4)
-    premultiplied, and stats. ``skip``: use the media's empty-space skipping bounds;
-    ``threads``: each march's (``core.render.march.march``)."""
+    premultiplied, and stats. ``skip``: use the media's empty-space skipping bounds (each
+    medium's ``bound_for`` these rays, or ``bounds``); ``threads``: each march's
+    (``core.render.march.march``)."""
     n = len(dirs)
     jit = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
     grids = [md.field.grid.bounds() for md in media]
@@ -123,7 +124,8 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
               np.minimum(np.asarray(md.field.room[1], dtype=np.float64), g[1])) for md, g in zip(media, grids)]
     gn, gf = _intervals(org, dirs, grids)
     rn, rf = _intervals(org, dirs, rooms)
-    bounds = [bound_for(md, np.count_nonzero(gn[:, i] < gf[:, i])) for i, md in enumerate(media)]
+    if bounds is None:
+        bounds = [bound_for(md, np.count_nonzero(gn[:, i] < gf[:, i])) for i, md in enumerate(media)]
     if skip:  # built here, once, before a march threads or forks its tiles
         for bound in bounds:
             bound.grid()

@@ -229,17 +229,20 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
     rest = later(progress, done)
     stats = {"samples": 0, "skipped": 0, "steps": 0}
 
-    def march_tile(pix, tick, threads=None):  # pix: flat pixel indices, or None for all
+    def march_tile(pix, tick, threads=None, bounds=None):  # pix: flat pixel indices, or None for all
         org, dirs = camera_rays(cam, W, H, pix)
         jit = pixel_jitter(W * H if pix is None else pix, seed) if jitter else None
-        return march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick, threads=threads)
+        return march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick, threads=threads,
+                           bounds=bounds)
 
     def march_pixels(idx, share=(0.0, 1.0)):  # idx: flat pixel indices, or None for all
         a, b = share
         tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
         count = W * H if idx is None else len(idx)
         if processes.enabled() and THREADS > 1 and count >= FORK_PIXELS:
-            rgba, st = _forked_pixels(march_tile, mds, W * H, idx, tick)
+            # the skip bounds chosen for the whole call, its pixels standing for its rays
+            bounds = [bound_for(md, count) for md in mds] if m.get("skip", True) else None
+            rgba, st = _forked_pixels(march_tile, bounds, W * H, idx, tick)
         else:
             rgba, st = march_tile(idx, tick)
         for key in stats:
@@ -282,21 +285,19 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
 FORK_PIXELS = 2 * PARALLEL_FROM  # pixels a call marches from which tiles of them fork (about half meet the box)
 
 
-def _forked_pixels(march_tile, mds, total, idx, tick):
+def _forked_pixels(march_tile, bounds, total, idx, tick):
     """``march_tile`` over the pixels (flat indices ``idx``, None: all ``total``) in ``THREADS``
     interleaved tiles of them, each in its own process but the first (``core.field.processes``):
     the rays' setup (their directions and boxes) and every object's march split with them.
-    The skip bounds a tile may ask for are built first, here, once. Returns (rgba, stats)."""
+    The skip ``bounds`` (None: no skipping) are built first, here, once. Returns (rgba, stats)."""
     pix = np.arange(total) if idx is None else np.asarray(idx)
-    for md in mds:
-        md.skip.grid()
-        if bound_for(md, len(pix) // THREADS) is not md.skip:
-            md.fine_skip.grid()
+    for bound in bounds or []:
+        bound.grid()
     rgba = processes.shared_array((len(pix), 4))
     tiles = [slice(i, None, THREADS) for i in range(THREADS)]
 
     def tile(i, report):
-        rgba[tiles[i]], st = march_tile(pix[tiles[i]], report, threads=1)
+        rgba[tiles[i]], st = march_tile(pix[tiles[i]], report, threads=1, bounds=bounds)
         return st
     parts = processes.fork_map(tile, range(THREADS), tick)
     return rgba, {"samples": sum(st["samples"] for st in parts), "skipped": sum(st["skipped"] for st in parts),
