@@ -23,7 +23,7 @@ from ..texture.chain import displacement_bound, displacement_box, finest_length,
 from ..texture.noise import pixel_jitter
 from ..texture.sampler import make_sampler, splits
 from .compose import march_media
-from .march import PARALLEL_FROM, auto_camera, camera_rays, pixel_size
+from .march import PARALLEL_FROM, auto_camera, camera_rays, merged_stats, pixel_size
 from .pixels import auto_levels, check_adaptive, refine
 from .skip import bound_for, coarse, fine, refinable
 
@@ -299,9 +299,7 @@ def _forked_pixels(march_tile, bounds, total, idx, tick):
     def tile(i, report):
         rgba[tiles[i]], st = march_tile(pix[tiles[i]], report, threads=1, bounds=bounds)
         return st
-    parts = processes.fork_map(tile, range(THREADS), tick)
-    return rgba, {"samples": sum(st["samples"] for st in parts), "skipped": sum(st["skipped"] for st in parts),
-                  "steps": max(st["steps"] for st in parts)}
+    return rgba, merged_stats(processes.fork_map(tile, range(THREADS), tick))
 
 
 def render_frames(scene, cache=None, frames=None, progress=None):

@@ -208,7 +208,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
             sl = tiles[i]
             rgba[sl], st = _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], *args, progress=report)
             return st
-        return rgba, _merged(processes.fork_map(tile, range(threads), progress))
+        return rgba, merged_stats(processes.fork_map(tile, range(threads), progress))
     done = [0.0] * threads
     stop = threading.Event()
 
@@ -239,11 +239,11 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     rgba = np.empty((n, 4))
     for sl, (part, _) in zip(tiles, parts):
         rgba[sl] = part
-    return rgba, _merged([st for _, st in parts])
+    return rgba, merged_stats([st for _, st in parts])
 
 
-def _merged(stats):
-    """The tiles' stats as one march's."""
+def merged_stats(stats):
+    """Tiles' stats (samples, skipped, steps) as one march's."""
     return {"samples": sum(st["samples"] for st in stats), "skipped": sum(st["skipped"] for st in stats),
             "steps": max(st["steps"] for st in stats)}
 
