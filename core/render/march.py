@@ -188,9 +188,10 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
 
     The rays are marched as ``threads`` (default ``THREADS``) interleaved tiles at once,
-    every ``threads``-th pixel each, so the tiles' work is alike; NumPy releases the GIL
-    inside its loops, so the tiles' whole marches, bookkeeping included, run side by side.
-    Each ray is marched alone, so the result is the same on any number of threads.
+    every ``threads``-th pixel each, so the tiles' work is alike: in forked processes where
+    ``core.field.processes`` allows (from ``PARALLEL_FROM`` rays meeting the box), else on
+    threads (from ``THREADED_FROM``: their small NumPy calls take turns on the GIL). Each
+    ray is marched alone, so the result is the same on any number of tiles.
     """
     n = origins.shape[0]
     threads = THREADS if threads is None else int(threads)

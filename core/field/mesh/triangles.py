@@ -20,7 +20,7 @@ def unit(v, floor=0.0):
     return np.where(ok[..., None], v / np.where(ok, n, 1.0)[..., None], 0.0), ok
 
 
-def _cross(x, y):
+def cross(x, y):
     """x cross y along the last axis, broadcast: np.cross's general path costs 3x this."""
     out = np.empty(np.broadcast_shapes(x.shape, y.shape))
     out[..., 0] = x[..., 1] * y[..., 2] - x[..., 2] * y[..., 1]
@@ -101,7 +101,7 @@ class Triangles:
         V[...] = np.take(v, f[rows], axis=0)
         e = np.roll(V, -1, axis=1) - V
         n = self.n[rows]
-        n[...] = _cross(e[:, 0], -e[:, 2])
+        n[...] = cross(e[:, 0], -e[:, 2])
         nn = np.einsum("ij,ij->i", n, n)
         ee = self.ee[rows]
         ee[...] = np.einsum("ijk,ijk->ij", e, e)
@@ -111,7 +111,7 @@ class Triangles:
         self.flat[rows] = flat
         self.inv_nn[rows] = np.where(flat, 0.0, 1.0 / np.where(flat, 1.0, nn))
         self.inv_ee[rows] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
-        self.m[rows] = _cross(n[:, None, :], e)  # in-plane inward edge normals
+        self.m[rows] = cross(n[:, None, :], e)  # in-plane inward edge normals
 
     @property
     def e(self):

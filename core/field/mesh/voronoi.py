@@ -39,7 +39,7 @@ import numpy as np
 
 from ..parallel import map_chunks
 from .columns import across, sort_order, unique_first
-from .triangles import _cross, unit
+from .triangles import cross, unit
 
 TOL = 1e-5  # voxels
 MAX_CONE = 64  # constraints per vertex up to which its cone's box is computed exactly
@@ -81,7 +81,7 @@ def _cone_extent(G, tol):
     n, k, _ = G.shape
     GT = G.transpose(0, 2, 1)
     j, l = np.triu_indices(k, 1)
-    lines, ok = unit(_cross(G[:, j], G[:, l]), 1e-8)
+    lines, ok = unit(cross(G[:, j], G[:, l]), 1e-8)
     lines = np.concatenate([lines, -lines], axis=1)
     ok = np.concatenate([ok, ok], axis=1) & _feasible(lines @ GT, tol)
     kept = np.where(ok[..., None], lines, 0.0)
