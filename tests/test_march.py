@@ -378,3 +378,32 @@ def test_a_thin_inner_surface_is_found_where_a_plain_stride_misses_it(rng):
     assert np.all(fine[:, 3] == 1)  # the fine march always meets the surface
     assert (plain[:, 3] < 0.99).mean() > 0.5  # the plain stride mostly goes through it
     assert np.abs(refined - fine).max() < 0.01
+
+
+def test_a_march_within_the_room_is_the_whole_march_s_image(rng):
+    """Given where D can be non-zero along each ray (``within``: here the ball's box), the
+    march starts and ends near it on the same lattice: the same bits, with and without
+    skipping and jitter, for fewer bound lookups and samples."""
+    n = 400
+    o, d = _ball_rays(rng, n)
+    tn, tf = np.full(n, 0.5), np.full(n, 9.0)
+    t_in, t_out = ray_box(o, d, np.full(3, -1.0), np.full(3, 1.0))
+    miss = ~(t_in < t_out)
+    t_in[miss], t_out[miss] = np.inf, -np.inf
+    asked = []
+
+    def skip(p):
+        asked.append(len(p))
+        return np.linalg.norm(p, axis=1) - 1.0
+    for sk in (None, skip):
+        for j in (None, rng.random(n)):
+            a, sa = march(o, d, tn, tf, _ball, 0.07, skip=sk, jitter=j, sigma=3.0, threads=1, stride=0.3)
+            whole = sum(asked)
+            b, sb = march(o, d, tn, tf, _ball, 0.07, skip=sk, jitter=j, sigma=3.0, threads=1, stride=0.3,
+                          within=(t_in, t_out))
+            assert np.array_equal(a, b) and sb["samples"] <= sa["samples"]
+            if sk is None:
+                assert sb["samples"] < sa["samples"]
+            else:
+                assert sum(asked) - whole < whole / 2
+                asked.clear()

@@ -159,3 +159,63 @@ def test_a_bake_evaluates_fewer_voxels_and_writes_the_same_grids(monkeypatch):
     _, coarse, _ = bake(scene)
     assert fine.keys() == coarse.keys() and all(np.array_equal(fine[k], coarse[k]) for k in fine)
     assert fine_calls < sum(calls)
+
+
+def test_a_bound_read_at_points_is_its_grid_s_at_their_cell(rng):
+    """``SkipBound`` reads its padded table: the grid's value at each point's cell wherever
+    ``Grid.corner`` says, never more on the far faces and a cell beyond them; NaN reads as
+    off the grid; ``along`` is the same read at
+    o + t d without forming the points."""
+    from core.field.grid import Grid
+    g = Grid(rng.uniform(-2, 2, (9, 7, 8)).astype(np.float32), (0.5, 0.7, 0.6), (1.0, -2.0, 0.5))
+    lo, hi = g.bounds()
+    p = rng.uniform(lo - 1.0, hi + 1.0, (50_000, 3))
+    p[:8] = [lo, hi, [hi[0], lo[1], lo[2]], [lo[0], hi[1], hi[2]], [np.nan, 0, 0], lo - 5, hi + 5, (lo + hi) / 2]
+    for outside in (0.0, -3.25):
+        bound = skip_module.SkipBound(lambda: (g, None), 1.0, outside=outside)
+        got, want = bound(p), g.corner(p, outside=outside)
+        idx = g.world_to_index(p)
+        face = np.any((idx >= np.array(g.shape) - 1) & (idx < np.array(g.shape)), axis=1)
+        assert np.array_equal(got[~face], want[~face])
+        assert np.all(got[face] <= want[face])
+        assert got[4] == outside and face.sum() > 100
+        o, d = np.array([[0.3, -0.2, 0.1]]), rng.normal(size=(len(p), 3))
+        t = rng.uniform(0, 6, len(p))
+        np.testing.assert_array_equal(bound.along(o, d, t), bound(o + t[:, None] * d))
+
+
+def test_refined_nodes_are_the_trilinear_blend_rounded_down(rng):
+    from core.field.grid import Grid
+    V = rng.uniform(-3, 3, (5, 6, 4)).astype(np.float32)
+    for K in (2, 3):
+        R = skip_module._refined(V, K)
+        assert R.shape == tuple(K * (np.array(V.shape) - 1) + 1)
+        idx = np.argwhere(np.ones(R.shape, dtype=bool)) / K
+        g = Grid(V)
+        exact = g.sample(g.index_to_world(idx)).reshape(R.shape)
+        assert np.all(R <= exact + 1e-12 * (1 + np.abs(exact)))  # float64 rounding apart: below
+        assert np.abs(R - exact).max() < 1e-5
+        np.testing.assert_array_equal(R[::K, ::K, ::K], V)
+
+
+@pytest.mark.parametrize("texture, frame", [({"preset": "fire"}, 7), ({"preset": "melting_fire"}, 3),
+                                            ({"preset": "fire", "warp": {"amplitude": 1.5, "frequency": 6.0}}, 1)])
+def test_sub_cells_pass_points_only_where_there_is_no_density(rng, texture, frame):
+    """Cells that may hold density are looked at again in SUBCELLS**3 parts: dense points in
+    those cells that the bound reads as passed (0, above ``clear``) all have D = 0, a good
+    share of them are passed, and points with density remain."""
+    md, _ = _medium({**SCENE, "texture": texture, "frame": frame})
+    bound = md.fine_skip
+    bound.grid()
+    sub = bound._subcells
+    assert sub is not None and sub.K == skip_module.SUBCELLS
+    g = md.field.grid
+    cells = sub.cells[rng.choice(len(sub.cells), min(len(sub.cells), 3000), replace=False)]
+    idx = (cells[:, None, :] + rng.uniform(0, 1, (len(cells), 60, 3))).reshape(-1, 3)
+    p = g.index_to_world(idx)
+    assert np.all(bound.grid().corner(p, outside=0.0) <= bound.clear)  # the cells themselves are marked
+    read = bound(p)
+    passed = read > bound.clear
+    D = md.sample(p)[0]
+    assert not np.any(D[passed] > 0)
+    assert passed.mean() > 0.2 and np.any(D > 0)

@@ -83,9 +83,12 @@ def test_the_same_seconds_at_another_frame_rate_are_the_same_picture():
         validate({"fps": 0})
 
 
-def test_skipping_stays_exact_at_every_frame_and_the_field_is_built_once():
+def test_skipping_stays_exact_at_every_frame_and_the_field_is_built_once(monkeypatch):
     """The flow moves the noise's domain, not how far a warp moves a point: the reach and
-    the skip bound hold at every time, so skipping changes no pixel, and one field serves."""
+    the skip bounds hold at every time, so skipping changes no pixel, and one field serves.
+    (The fine bound, which finds the frame's empty cells, is asked for even at this size.)"""
+    import core.render.skip as skip_module
+    monkeypatch.setattr(skip_module, "FINE_FROM", 0.0)
     scene = {"texture": {"preset": "fire"}, "image": {"width": 40, "height": 40}, "field": {"resolution": 40},
              "animation": {"frames": [1, 30], "tracks": []}}
     cache = FieldCache()

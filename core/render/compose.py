@@ -23,13 +23,18 @@ from .skip import bound_for
 
 def _intervals(org, dirs, boxes):
     """(t_near, t_far), each (n, objects): a miss is (inf, -inf)."""
-    n, k = len(dirs), len(boxes)
-    tn, tf = np.full((n, k), np.inf), np.full((n, k), -np.inf)
-    for i, (lo, hi) in enumerate(boxes):
+    near, far = [], []
+    for lo, hi in boxes:
         a, b = ray_box(org, dirs, np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
-        hit = a < b
-        tn[hit, i], tf[hit, i] = a[hit], b[hit]
-    return tn, tf
+        miss = ~(a < b)
+        a[miss], b[miss] = np.inf, -np.inf
+        near.append(a)
+        far.append(b)
+    if len(boxes) == 1:  # one object: its columns as they are
+        return near[0][:, None], far[0][:, None]
+    if not boxes:
+        return np.empty((len(dirs), 0)), np.empty((len(dirs), 0))
+    return np.stack(near, axis=1), np.stack(far, axis=1)
 
 
 def clusters(tn, tf):
@@ -157,7 +162,7 @@ def march_media(org, dirs, media, jitter=None, skip=True, epsilon=1e-3, progress
                 i = members[0]
                 rgba, st = march(_rows(org, rays), dirs[rays], gn[rays, i], gf[rays, i], md.sample, md.step,
                                  bounds[i] if skip else None, jit[rays], epsilon, md.sigma, progress=tick,
-                                 stride=md.stride, dense=md.dense, threads=threads)
+                                 stride=md.stride, dense=md.dense, threads=threads, within=(rn[rays, i], rf[rays, i]))
             else:
                 ms = [media[i] for i in members]
                 boxes = [grids[i] for i in members]

@@ -102,7 +102,7 @@ def auto_camera(lo, hi):
             "up": [0.0, 0.0, 1.0], "fov": fov}
 
 
-RAY_CHUNK = 1 << 16  # rays per pass of ray_box: its (n, 3) temporaries stay in cache
+RAY_CHUNK = 1 << 16  # rays per pass of ray_box: its temporaries stay in cache
 
 
 def ray_box(origins, dirs, lo, hi):
@@ -125,22 +125,29 @@ def ray_box(origins, dirs, lo, hi):
 
 
 def _ray_box(origins, dirs, lo, hi):
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / dirs
-        eye = origins[:1] if origins.strides[0] == 0 else origins  # one eye: subtract it once
-        t0 = (lo - eye) * inv
-        t1 = (hi - eye) * inv
-    par = dirs == 0
-    if par.any():  # a zero direction component: inside the slab -> (-inf, inf), outside -> never entered
-        inside = (origins >= lo) & (origins <= hi)
-        t0 = np.where(par, np.where(inside, -np.inf, np.inf), t0)
-        t1 = np.where(par, np.inf, t1)
-        near, far = np.fmin(t0, t1), np.fmax(t0, t1)
-    else:
-        near, far = np.minimum(t0, t1), np.maximum(t0, t1)
-    tmin = np.maximum(np.maximum(near[:, 0], near[:, 1]), near[:, 2])
-    tmax = np.minimum(np.minimum(far[:, 0], far[:, 1]), far[:, 2])
-    return np.maximum(tmin, 0.0), tmax
+    shared = origins.strides[0] == 0  # one eye: its coordinates are numbers
+    tmin = tmax = None
+    for a in range(3):  # a slab an axis, on whole columns: 2-3x faster than on (n, 3) rows
+        d = dirs[:, a]
+        e = origins[0, a] if shared else origins[:, a]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / d
+            t0 = (lo[a] - e) * inv
+            t1 = (hi[a] - e) * inv
+        par = d == 0
+        if par.any():  # a zero direction component: inside the slab -> (-inf, inf), outside -> never entered
+            inside = (e >= lo[a]) & (e <= hi[a])
+            t0 = np.where(par, np.where(inside, -np.inf, np.inf), t0)
+            t1 = np.where(par, np.inf, t1)
+            near, far = np.fmin(t0, t1), np.fmax(t0, t1)
+        else:
+            near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+        if tmin is None:
+            tmin, tmax = near, far
+        else:
+            np.maximum(tmin, near, out=tmin)
+            np.minimum(tmax, far, out=tmax)
+    return np.maximum(tmin, 0.0, out=tmin), tmax
 
 
 # Rays that meet the box from which a march splits into tiles (below, the caller marches
@@ -174,7 +181,7 @@ def sub_steps(step, stride):
 
 
 def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, epsilon=1e-3,
-          sigma=1.0, max_steps=100_000, progress=None, threads=None, stride=None, dense=None):
+          sigma=1.0, max_steps=100_000, progress=None, threads=None, stride=None, dense=None, within=None):
     """Front-to-back ray marching of ``sample`` along each ray.
 
     ``sample(points) -> (density (k,), rgb (k, 3))``: density in [0, 1], rgb the emitted
@@ -183,6 +190,10 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     each sample (blended textures of different opacity, ``core.description.control``).
     ``stride`` (default ``step``): the lattice's spacing; a segment of it whose ends show
     density is sampled at ``step`` (see the module's docstring).
+    ``within`` = (t_in, t_out), if given: the part of each ray outside which D = 0 (the
+    field's room). The lattice stays anchored at t_near, but the march starts at its last
+    point before t_in and ends at its first a stride past t_out (that stride's segment
+    reaches back into the room), so the image is the same with fewer steps and bounds asked.
     ``progress(fraction of rays finished)`` is called every step, always in the caller's
     thread (it may raise to stop).
     Returns (rgba (n, 4) float64, stats dict with "samples" evaluated and "steps").
@@ -197,17 +208,20 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     threads = THREADS if threads is None else int(threads)
     stride = step if stride is None else max(float(stride), step)
     j = np.zeros(n) if jitter is None else np.asarray(jitter, dtype=np.float64)
+    k0 = np.zeros(n)  # each ray's first lattice index
+    if within is not None:
+        k0, t_far = _within(t_near, t_far, j, stride, *within)
     args = (sample, dense or sample, step, stride, skip, epsilon, sigma, max_steps)
     forked = processes.enabled()
     if threads < 2 or np.count_nonzero(t_near < t_far) < (PARALLEL_FROM if forked else THREADED_FROM):
-        return _march(origins, dirs, t_near, t_far, j, *args, progress=progress)
+        return _march(origins, dirs, t_near, t_far, j, k0, *args, progress=progress)
     tiles = [slice(i, None, threads) for i in range(threads)]
     if forked:  # the tiles write their rays' rgba straight into the caller's memory
         rgba = processes.shared_array((n, 4))
 
         def tile(i, report):
             sl = tiles[i]
-            rgba[sl], st = _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], *args, progress=report)
+            rgba[sl], st = _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], k0[sl], *args, progress=report)
             return st
         return rgba, merged_stats(processes.fork_map(tile, range(threads), progress))
     done = [0.0] * threads
@@ -219,7 +233,7 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
             if stop.is_set():
                 raise _Stopped
         sl = tiles[i]
-        return _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], *args, progress=tick)
+        return _march(origins[sl], dirs[sl], t_near[sl], t_far[sl], j[sl], k0[sl], *args, progress=tick)
 
     with ThreadPoolExecutor(threads) as ex:
         futures = [ex.submit(run, i) for i in range(threads)]
@@ -241,6 +255,14 @@ def march(origins, dirs, t_near, t_far, sample, step, skip=None, jitter=None, ep
     for sl, (part, _) in zip(tiles, parts):
         rgba[sl] = part
     return rgba, merged_stats([st for _, st in parts])
+
+
+def _within(t_near, t_far, j, stride, t_in, t_out):
+    """The first lattice index and the exit that march only the part of the rays ``within``
+    allows (see ``march``): the last index k0 with t_near + (k0 + j) stride < t_in, or 0."""
+    with np.errstate(invalid="ignore"):  # rays that miss: inf - inf, left as they are
+        k0 = np.maximum(np.ceil((np.asarray(t_in) - t_near) / stride - j) - 1.0, 0.0)
+    return np.where(np.isfinite(k0), k0, 0.0), np.minimum(t_far, np.asarray(t_out) + stride)
 
 
 def merged_stats(stats):
@@ -266,7 +288,7 @@ def _opacity(D, ext, length):
     return np.where(D >= 1.0, 1.0, -np.expm1(-ext * length))
 
 
-def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, epsilon, sigma, max_steps, progress):
+def _march(origins, dirs, t_near, t_far, j, k0, sample, dense, step, stride, skip, epsilon, sigma, max_steps, progress):
     """``march`` on one thread: all live rays advance one stride per round.
 
     The live rays' state is kept packed (one row per live ray): each round works on it
@@ -284,9 +306,9 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
     ids = np.flatnonzero(t_near < t_far)
     o = origins[:1] if shared else origins[ids]
     d, tn, tf, jj = dirs[ids], t_near[ids], t_far[ids], j[ids]
-    kk = np.zeros(ids.size)  # lattice sample index along each ray
+    kk = k0[ids]  # lattice sample index along each ray
     wake = np.zeros(ids.size)  # the index from which the skip bound could allow a jump
-    slack = getattr(skip, "slack", None)
+    slack, along = getattr(skip, "slack", None), getattr(skip, "along", None)
     clear = min(0.0, getattr(skip, "clear", 0.0))
     near = np.zeros(ids.size, dtype=bool)  # its last lattice sample had density
     rgb, alpha = np.zeros((ids.size, 3)), np.zeros(ids.size)
@@ -366,7 +388,8 @@ def _march(origins, dirs, t_near, t_far, j, sample, dense, step, stride, skip, e
         if skip is not None:
             ask = np.flatnonzero(~near & (kk >= wake))
             if ask.size:
-                gap = skip((o if shared else _take(o, ask)) + t[ask, None] * _take(d, ask))
+                oa, da = (o if shared else _take(o, ask)), _take(d, ask)
+                gap = along(oa, da, t[ask]) if along is not None else skip(oa + t[ask, None] * da)
                 # D = 0 at every lattice point closer than the bound, this one included
                 # when it is positive, or above the bound's ``clear``: passed, not sampled.
                 jump = np.ceil(gap / stride)

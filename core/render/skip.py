@@ -34,26 +34,121 @@ class SkipBound:
     lowest corner, it changes between two points by at most their distance plus ``slack``,
     a cell's diagonal (the march asks it no more often than that allows a jump). Where it
     exceeds ``clear`` (0 for a distance; less where the bound also marks which cells hold
-    no density, ``fine``), D = 0 at the point itself. ``grid()`` builds the bound's grid on
-    first use (once, whatever the threads)."""
+    no density, ``fine``), D = 0 at the point itself. ``build() -> (Grid, Subcells or
+    None)`` makes the bound's grid on first use (once, whatever the threads); with
+    ``Subcells``, a point in a marked cell whose sub-cell holds no density reads 0 when
+    asked at points (``__call__``, ``along``): D = 0 there too."""
 
     def __init__(self, build, slack, clear=0.0, outside=0.0):
         self._build, self.slack, self.clear, self.outside = build, slack, clear, outside
-        self._grid = None
+        self._grid = self._subcells = self._padded = None
         self._lock = threading.Lock()
 
     def grid(self):
         if self._grid is None:
             with self._lock:
                 if self._grid is None:
-                    self._grid = self._build()
+                    self._grid, self._subcells = self._build()
         return self._grid
 
     def __call__(self, p):
-        return self.grid().corner(p, outside=self.outside)
+        """The bound at world points p (n, 3): ``grid().corner(p, outside)``, except on the
+        grid's far faces and within a cell beyond them, which read the smaller of their
+        cell's value and ``outside`` (still a bound: either is one there)."""
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+
+        def coordinate(a, scale, i):
+            np.multiply(p[:, a], scale, out=i)
+        return self._read(len(p), coordinate)
+
+    def along(self, origins, dirs, t):
+        """The bound at origins + t dirs (rays (n, 3) or one origin (1, 3), and n
+        parameters), as ``__call__`` there, without forming the points."""
+        def coordinate(a, scale, i):
+            np.multiply(dirs[:, a], t, out=i)
+            i *= scale
+            i += origins[:, a] * scale
+        return self._read(len(t), coordinate)
 
     def lattice(self, axes):
         return lattice_corner(self.grid(), axes, outside=self.outside)
+
+    def _read(self, n, coordinate):
+        """The padded table (``_padded``) at the points whose world coordinate along axis a,
+        times ``scale``, ``coordinate(a, scale, out)`` writes into out (n,)."""
+        if self._padded is None:
+            grid = self.grid()
+            with self._lock:
+                if self._padded is None:
+                    self._padded = _padded(grid, self.outside, self._subcells)
+        flat, scale, shift, top, strides, slots = self._padded
+        at, axes = np.zeros(n), []
+        for a in range(3):  # floor(index + 1) is the padded cell, clamped onto the pad
+            i = np.empty(n)
+            coordinate(a, scale[a], i)
+            i -= shift[a]
+            np.maximum(i, 0.0, out=i)  # NaN stays NaN here...
+            np.minimum(i, top[a], out=i)
+            axes.append(i)
+            cell = np.floor(i)
+            cell *= strides[a]
+            at += cell
+        np.fmax(at, 0.0, out=at)  # ...and reads the pad's first cell, as a point off the grid
+        at = at.astype(np.intp)
+        out = flat.take(at)
+        if slots is not None:
+            marked = np.flatnonzero(out <= self.clear)
+            slot = slots.take(at.take(marked))
+            inner = slot >= 0
+            marked, slot = marked[inner], slot[inner]
+            if marked.size:
+                empty = ~self._subcells.holds(slot, [np.take(i, marked) for i in axes])
+                out[marked[empty]] = 0.0
+        return out
+
+def _padded(grid, outside, subcells=None):
+    """``SkipBound``'s lookup table: the grid's values with a layer of ``outside`` around them,
+    its last layer of nodes (the far faces, lowest corners of no cell) lowered to the smaller
+    of ``outside`` and the cell before, as a flat array; per world axis the map from a
+    coordinate to its padded index (scale, shift), the last padded index and the strides; and
+    with ``subcells``, each padded cell's slot among them (-1: none). A lookup is then a
+    clamp and a floor per axis, with no test of which points are inside."""
+    v = np.pad(grid.values, 1, constant_values=outside)
+    for g in range(3):  # grid axis g: its far face reads as its last cell, or off the grid
+        face, before = [slice(None)] * 3, [slice(None)] * 3
+        face[g], before[g] = v.shape[g] - 2, v.shape[g] - 3
+        v[tuple(face)] = np.minimum(v[tuple(before)], v.dtype.type(outside))
+    scale = 1.0 / grid.spacing
+    shift = grid.origin * scale - 1.0
+    strides = np.array([v.shape[1] * v.shape[2], v.shape[2], 1], dtype=np.float64)
+    top = np.array(v.shape, dtype=np.float64) - 1
+    slots = None
+    if subcells is not None:
+        slots = np.full(v.size, -1, dtype=np.int32)
+        slots[(subcells.cells + 1) @ strides.astype(np.intp)] = np.arange(len(subcells.cells), dtype=np.int32)
+    return v.reshape(-1), scale[::-1].copy(), shift[::-1].copy(), top[::-1].copy(), strides[::-1].copy(), slots
+
+
+class Subcells:
+    """Which of the K**3 sub-cells of some grid cells (``cells`` (n, 3), z, y, x) may hold
+    density (``marks`` (n, K**3), sub-cell (jz, jy, jx) at (jz K + jy) K + jx)."""
+
+    def __init__(self, cells, marks, K):
+        self.cells, self.marks, self.K = cells, np.ascontiguousarray(marks).reshape(-1), K
+
+    def holds(self, slot, axes):
+        """Whether the sub-cells of points in cells ``slot`` may hold density; ``axes`` are
+        the points' (x, y, z) continuous indices (any whole-number shift: only their
+        fractions are read)."""
+        K = self.K
+        at = slot.astype(np.intp) * K ** 3
+        for a, i in enumerate(axes):  # world axis a is grid axis 2 - a: weight K**a
+            j = i - np.floor(i)
+            j *= K
+            np.floor(j, out=j)
+            np.minimum(j, K - 1, out=j)  # a fraction just below 1 may round up to K
+            at += j.astype(np.intp) * K ** a
+        return self.marks.take(at)
 
 
 def coarse(field, boxes, r_outer, reach_out=0.0):
@@ -89,7 +184,7 @@ def coarse(field, boxes, r_outer, reach_out=0.0):
         with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
             if (key, below) not in field.memo:
                 field.memo[(key, below)] = bound()
-        return field.memo[(key, below)]
+        return field.memo[(key, below)], None
     return SkipBound(build, slack)
 
 
@@ -178,10 +273,29 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     V = np.asarray(grid.values, dtype=np.float32)
     limit = r_outer + 1e-6 * (1 + abs(r_outer))  # the trilinear blend rounds by far less
     cells = np.argwhere(_box_floor(V, ext_lo, m, _floor(glo), _ceil(ghi)) < limit)
+    cells = cells[_holding(grid, V, plans, cells, ext_lo, m, limit, threads)]
+    occupied = np.zeros(m, dtype=bool)
+    occupied[tuple(cells.T)] = True
+    diag = float(np.linalg.norm(h))
+    dist = edt_squared_band(occupied, h, FINE_BAND * diag, root=True)
+    inner = tuple(slice(int(a), int(a) + int(c) - 1) for a, c in zip(ext_lo, n))
+    own = dist[inner] - np.float32(diag) * np.float32(1 + 1e-6)  # above the diagonal despite rounding
+    out = np.array(old.values, dtype=np.float32, copy=True)
+    body = out[:-1, :-1, :-1]  # a point's cell is read at its lowest corner: the last planes are never read
+    np.maximum(body, np.nextafter(own, np.float32(-np.inf)), out=body)
+    body[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
+    held = cells - ext_lo
+    held = held[np.all((held >= 0) & (held <= n - 2), axis=1)]
+    return Grid(out, old.spacing, old.origin), _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads)
+
+
+def _holding(grid, V, plans, cells, ext_lo, m, limit, threads=None):
+    """Which of the extended lattice's ``cells`` (``fine_grid``) may hold density: the least
+    node value over the range their lookups can reach is below ``limit``."""
+    n = np.array(grid.shape)
     k = cells - ext_lo  # grid cell indices (z, y, x), beyond the grid too
     starts = list(range(0, len(k), SLAB_CELLS))
     parts = map_chunks(lambda s: [_main_range(p, grid, k[s:s + SLAB_CELLS]) for p in plans], starts, threads=threads)
-    occupied = np.zeros(m, dtype=bool)
     hit = np.zeros(len(k), dtype=bool)
     for i, p in enumerate(plans):
         n0 = np.concatenate([part[i][0] for part in parts]) if parts else np.zeros(0, int)
@@ -192,16 +306,49 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
         W = np.moveaxis(_box_floor(V, el, mm, lo, hi), p.main, 0)
         rest = np.delete(cells, p.main, axis=1)
         hit |= _run_floor(W, n0, n1, rest) < limit
-    occupied[tuple(cells[hit].T)] = True
-    diag = float(np.linalg.norm(h))
-    dist = edt_squared_band(occupied, h, FINE_BAND * diag, root=True)
-    inner = tuple(slice(int(a), int(a) + int(c) - 1) for a, c in zip(ext_lo, n))
-    own = dist[inner] - np.float32(diag) * np.float32(1 + 1e-6)  # above the diagonal despite rounding
-    out = np.array(old.values, dtype=np.float32, copy=True)
-    body = out[:-1, :-1, :-1]  # a point's cell is read at its lowest corner: the last planes are never read
-    np.maximum(body, np.nextafter(own, np.float32(-np.inf)), out=body)
-    body[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
-    return Grid(out, old.spacing, old.origin)
+    return hit
+
+
+SUBCELLS = 2  # a cell that may hold density is looked at again as SUBCELLS**3 sub-cells
+
+
+def _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
+    """``Subcells`` of the grid cells ``held`` (z, y, x; those ``fine_grid`` found may hold
+    density): each cut into K**3 (K = ``SUBCELLS``) and the same test made on each, on the
+    field's trilinear blend at the sub-cells' nodes (exact: on a sub-cell the blend is the
+    trilinear blend of its corners) around them, where the warp's offsets over a smaller
+    cell are bounded tighter. None if there are none."""
+    if not len(held):
+        return None
+    K = SUBCELLS
+    n = np.array(grid.shape)
+    # The nodes any lookup from these cells can reach, a node more on each side (clamped: off
+    # the grid, the blocks read as beyond it, as the whole grid's do).
+    a0 = np.maximum(held.min(axis=0) + _floor(glo) - 1, 0)
+    a1 = np.minimum(held.max(axis=0) + 1 + _ceil(ghi) + 1, n - 1)
+    fine_v = _refined(V[a0[0]:a1[0] + 1, a0[1]:a1[1] + 1, a0[2]:a1[2] + 1], K)
+    sub = Grid(fine_v, grid.spacing / K, grid.origin + a0 * grid.spacing)
+    plans = [_plan(t, sub, seed, time) for t in texs]
+    j = np.argwhere(np.ones((K, K, K), dtype=bool))  # (jz, jy, jx) in the order Subcells reads
+    cells = (((held - a0) * K)[:, None, :] + j[None]).reshape(-1, 3)
+    zero = np.zeros(3, dtype=int)
+    hit = _holding(sub, fine_v, plans, cells, zero, np.array(fine_v.shape) - 1, limit, threads)
+    return Subcells(held, hit.reshape(len(held), K ** 3), K)
+
+
+def _refined(V, K):
+    """The trilinear blend of node values V at every 1/K of a node along each axis."""
+    out = np.asarray(V, dtype=np.float64)
+    t = np.arange(K) / K
+    for axis in range(3):
+        a = np.moveaxis(out, axis, 0)
+        lo, hi = a[:-1], a[1:]
+        mid = lo[:, None] * (1 - t)[None, :, None, None] + hi[:, None] * t[None, :, None, None]
+        mid = mid.reshape((-1,) + a.shape[1:])
+        out = np.moveaxis(np.concatenate([mid, a[-1:]]), 0, axis)
+    low = out.astype(np.float32)
+    # rounded up: one float32 step down, so the nodes stay a lower bound
+    return np.nextafter(low, np.float32(-np.inf), out=low, where=low > out)
 
 
 SLAB_CELLS = 1 << 15  # candidate cells a task: their corners' noise stays in cache
