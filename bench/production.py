@@ -10,8 +10,10 @@ core, and two levels), core bakes the
 volume (timed), and Cycles CPU renders that VDB with the add-on's material at the given
 samples (timed, no denoising, transparent film); each side timed best of ``--runs``, core's
 three renders and Cycles' one taking turns (the machines are shared: a slow spell then
-slows both sides alike). Prints
-a table with the times, their ratio and the mean |RGB| between each core image and Cycles'.
+slows both sides alike). Each timed core render is a new frame of the moving fire (its fine
+skip bound built, as in an animation; the field and what does not move reused). Prints a
+table with the times, their ratio and the mean |RGB| between each core image of the baked
+frame and Cycles'.
 """
 from __future__ import annotations
 
@@ -120,18 +122,22 @@ def main():
     modes = [None, {"tolerance": args.tolerance}, {"tolerance": args.tolerance, "levels": 2}]
     cores = {}  # mode -> (image, best seconds: the whole render call, its field cached, share marched)
     t_cycles = np.inf
+    frame = 1
     for _ in range(args.runs):  # core's modes and Cycles take turns, so a change in the machine's speed hits both
         for ad in modes:
+            frame += 1  # a new frame each time: the bounds of the frames before are no use
             t = time.perf_counter()
-            img, info = render({**scene, "march": {"adaptive": ad}}, cache=cache)
+            img, info = render({**scene, "march": {"adaptive": ad}}, frame=frame, cache=cache)
             took = time.perf_counter() - t
             mode = "every pixel" if ad is None else (f"adaptive {args.tolerance:g}, {info['adaptive_levels']} levels"
                                                      + ("" if "levels" in ad else " (auto)"))
             best = cores.get(mode, (None, np.inf))[1]
-            cores[mode] = (img, min(best, took), info["pixels_marched"] / (args.width * args.height))
+            cores[mode] = (ad, min(best, took), info["pixels_marched"] / (args.width * args.height))
         t = time.perf_counter()
         bpy.ops.render.render(write_still=True)
         t_cycles = min(t_cycles, time.perf_counter() - t)
+    for mode, (ad, took, share) in cores.items():  # the images compared are of the baked frame
+        cores[mode] = (render({**scene, "march": {"adaptive": ad}}, cache=cache)[0], took, share)
     im = bpy.data.images.load(sc.render.filepath)
     px = np.empty(args.width * args.height * 4, np.float32)
     im.pixels.foreach_get(px)

@@ -219,3 +219,38 @@ def test_sub_cells_pass_points_only_where_there_is_no_density(rng, texture, fram
     D = md.sample(p)[0]
     assert not np.any(D[passed] > 0)
     assert passed.mean() > 0.2 and np.any(D > 0)
+
+
+def test_what_renders_derive_from_a_field_lives_with_its_cache_entry(monkeypatch):
+    """A field's memo is kept with its grid's cache entry: the same frame rendered again
+    builds no bound, a new frame builds only the fine bound (what moves), texture edits
+    keep at most COARSE_KEPT coarse grids, and an evicted field takes its memo with it."""
+    calls = {"fine": 0, "swept": 0}
+    real_fine, real_swept = skip_module.fine_grid, skip_module.swept_minimum
+
+    def fine(*a, **k):
+        calls["fine"] += 1
+        return real_fine(*a, **k)
+
+    def swept(*a, **k):
+        calls["swept"] += 1
+        return real_swept(*a, **k)
+    monkeypatch.setattr(skip_module, "fine_grid", fine)
+    monkeypatch.setattr(skip_module, "swept_minimum", swept)
+    monkeypatch.setattr(skip_module, "FINE_FROM", 0.0)
+    cache = FieldCache(capacity=2)  # the source and its field
+    scene = {**SCENE, "texture": {"preset": "fire"}}
+    render(scene, frame=2, cache=cache)
+    render(scene, frame=2, cache=cache)
+    assert calls == {"fine": 1, "swept": 1}
+    render(scene, frame=3, cache=cache)
+    assert calls == {"fine": 2, "swept": 1}
+    for amp in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):
+        render({**scene, "texture": {"preset": "fire", "warp": {"amplitude": amp}}}, frame=2, cache=cache)
+    memo = medium(scene, frame=2, cache=cache).field.memo
+    assert len(memo["coarse kept"]) <= skip_module.COARSE_KEPT and len(memo["fine kept"]) <= skip_module.FINE_KEPT
+    assert sum(isinstance(k, tuple) and k[0] == "fine" for k in memo) <= skip_module.FINE_KEPT
+    render({**scene, "field": {"resolution": 36}}, frame=2, cache=cache)  # another field evicts this one
+    assert not any(extra is memo for extra in cache._extras.values()) and len(cache._extras) == 1
+    with pytest.raises(KeyError):
+        cache.extras(("field", "nothing"))

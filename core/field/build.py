@@ -26,7 +26,9 @@ class Field:
     ``reach``: r_outer plus the largest displacement it was built for (the band is wider);
     ``room``: the box (lo, hi) where the textures can make D non-zero (``reach``);
     ``view``: the box the automatic camera frames; ``unit``: the world length of one texture
-    unit (``texture_unit``); ``box``: the object's own bounds.
+    unit (``texture_unit``); ``box``: the object's own bounds; ``memo``: what renders derive
+    from the grid (skip bounds, Lipschitz constants), each under a key naming what else it
+    depends on; ``build_field`` keeps it with the grid's cache entry, so later renders reuse it.
     """
     grid: Grid
     unit: float
@@ -134,15 +136,19 @@ def build_field(s, cache=None, needs=None, progress=None):
     if kind == "mesh":
         exact = max(r_exact, 0.0) + 3 * float(np.sqrt(3.0)) * h
         pad = np.full(3, band)
-        grid = cache.get(("field", skey, h, band, exact), lambda: mesh_distance_field(
+        gkey = ("field", skey, h, band, exact)
+        grid = cache.get(gkey, lambda: mesh_distance_field(
             data[0], data[1], h, min(exact, band), bounds=(lo - pad, hi + pad), far="edt", progress=progress))
     else:
         # The scan's own voxels, grown where the texture reaches past its edge (plus the
         # cells skipping looks through).
         vol = room_for(data, lo - np.asarray(below) - 8 * h, hi + np.asarray(above) + 8 * h)
-        grid = cache.get(("field", skey, band, vol.shape, tuple(vol.origin), tuple(vol.spacing)),
-                         lambda: distance_field(vol, s["source"]["threshold"], band=band, progress=progress))
+        gkey = ("field", skey, band, vol.shape, tuple(vol.origin), tuple(vol.spacing))
+        grid = cache.get(gkey, lambda: distance_field(vol, s["source"]["threshold"], band=band, progress=progress))
     # The camera frames the object and about half of what the texture can reach, on the
     # sides where it reaches (fire's flames above, not below).
     view = (lo - np.minimum(below, frame_reach), hi + np.minimum(above, frame_reach))
-    return Field(grid, unit, band_reach, (lo - np.asarray(below), hi + np.asarray(above)), view, (lo, hi))
+    # What renders derive from the grid (skip bounds, Lipschitz constants) lives with its cache
+    # entry: every key in it names what else it depends on, so later renders reuse it.
+    return Field(grid, unit, band_reach, (lo - np.asarray(below), hi + np.asarray(above)), view, (lo, hi),
+                 cache.extras(gkey))

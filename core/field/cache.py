@@ -26,6 +26,7 @@ class FieldCache:
         self.capacity = capacity
         self._items = OrderedDict()
         self._small = OrderedDict()
+        self._extras = {}
         self.hits = self.misses = 0
 
     def memo(self, key, make):
@@ -49,8 +50,15 @@ class FieldCache:
         value = make()
         self._items[key] = value
         while len(self._items) > self.capacity:
-            self._items.popitem(last=False)
+            self._extras.pop(self._items.popitem(last=False)[0], None)
         return value
+
+    def extras(self, key):
+        """A dict that lives as long as entry ``key`` does (what is derived from a field and
+        worth keeping between renders: its skip bounds, ``core.field.build.Field.memo``)."""
+        if key not in self._items:
+            raise KeyError(f"no cache entry {key!r}")
+        return self._extras.setdefault(key, {})
 
 
 def fingerprint(obj):

@@ -21,7 +21,7 @@ import numpy as np
 from ..field.cache import fingerprint
 from ..field.distance.band import edt_squared_band
 from ..field.grid import Grid, _window_min_axis, lattice_corner, swept_minimum
-from ..field.parallel import map_chunks
+from ..field.parallel import THREADS, map_chunks
 from ..texture.chain import displacement_box
 from ..texture.operations import OPS
 
@@ -173,7 +173,7 @@ def coarse(field, boxes, r_outer, reach_out=0.0):
 
     def bound():  # G - below on the voxels, rounded down to float32 (so still a lower bound)
         if key not in field.memo:
-            field.memo[key] = swept_minimum(grid, key[0], key[1])
+            _keep(field.memo, "coarse kept", key, swept_minimum(grid, key[0], key[1]), COARSE_KEPT)
         G = field.memo[key]
         c = np.float32(below)
         if c < below:
@@ -183,9 +183,24 @@ def coarse(field, boxes, r_outer, reach_out=0.0):
     def build():
         with _MEMO_LOCK:  # threads (a bake's slabs, a march's halves) build it once
             if (key, below) not in field.memo:
-                field.memo[(key, below)] = bound()
-        return field.memo[(key, below)], None
+                _keep(field.memo, "coarse kept", (key, below), bound(), COARSE_KEPT)
+            return field.memo[(key, below)], None
     return SkipBound(build, slack)
+
+
+COARSE_KEPT = 4  # coarse grids (swept minima, bounds) a field keeps: the last textures' few boxes
+FINE_KEPT = 2  # fine grids a field keeps (each a float32 a voxel): a frame rendered again, and its bake
+
+
+def _keep(memo, tag, key, value, count):
+    """``memo[key] = value``, keeping only the last ``count`` keys stored under ``tag`` (the
+    memo lives with the field's cache entry, across renders: texture edits and frames must
+    not pile grids up)."""
+    memo[key] = value
+    kept = memo.setdefault(tag, [])
+    kept.append(key)
+    while len(kept) > count:
+        memo.pop(kept.pop(0), None)
 
 
 def refinable(texs):
@@ -227,16 +242,11 @@ def fine(field, texs, r_outer, seed, time, coarse_bound):
     def build():  # kept on the field for the last few frames asked: a frame rendered again, or baked, reuses it
         with _FINE_LOCK:  # not the coarse bound's lock, which its build takes
             if key not in field.memo:
-                field.memo[key] = fine_grid(field, texs, r_outer, seed, time, coarse_bound)
-                kept = field.memo.setdefault("fine kept", [])
-                kept.append(key)
-                while len(kept) > FINE_KEPT:
-                    field.memo.pop(kept.pop(0), None)
+                _keep(field.memo, "fine kept", key, fine_grid(field, texs, r_outer, seed, time, coarse_bound),
+                      FINE_KEPT)
             return field.memo[key]
     return SkipBound(build, coarse_bound.slack, clear=float(h.min()) / 2 - diag, outside=_held(diag))
 
-
-FINE_KEPT = 2  # fine grids a field keeps (each a float32 a voxel): a frame rendered again, and its bake
 
 
 def _held(diag):
@@ -273,7 +283,9 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     V = np.asarray(grid.values, dtype=np.float32)
     limit = r_outer + 1e-6 * (1 + abs(r_outer))  # the trilinear blend rounds by far less
     cells = np.argwhere(_box_floor(V, ext_lo, m, _floor(glo), _ceil(ghi)) < limit)
-    cells = cells[_holding(grid, V, plans, cells, ext_lo, m, limit, threads)]
+    least = _least(grid, V, plans, cells, ext_lo, m, threads)
+    hit = least < limit
+    cells, least = cells[hit], least[hit]
     occupied = np.zeros(m, dtype=bool)
     occupied[tuple(cells.T)] = True
     diag = float(np.linalg.norm(h))
@@ -285,18 +297,23 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     np.maximum(body, np.nextafter(own, np.float32(-np.inf)), out=body)
     body[occupied[inner]] = _held(diag)  # not the coarse bound's, which may read higher: they are marked
     held = cells - ext_lo
-    held = held[np.all((held >= 0) & (held <= n - 2), axis=1)]
-    return Grid(out, old.spacing, old.origin), _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads)
+    # Cells far inside the reach hold density in nearly every sub-cell (measured on the pawn's
+    # fire: 99% of them beyond four cells): only the others are cut.
+    shallow = np.all((held >= 0) & (held <= n - 2), axis=1) & (least >= limit - SUBCELL_DEPTH * float(h.min()))
+    return Grid(out, old.spacing, old.origin), _subcells(grid, V, texs, seed, time, held[shallow], glo, ghi, limit,
+                                                         threads)
 
 
-def _holding(grid, V, plans, cells, ext_lo, m, limit, threads=None):
-    """Which of the extended lattice's ``cells`` (``fine_grid``) may hold density: the least
-    node value over the range their lookups can reach is below ``limit``."""
+def _least(grid, V, plans, cells, ext_lo, m, threads=None, slab=None):
+    """For each of the extended lattice's ``cells`` (``fine_grid``), the least node value over
+    the range its lookups can reach (the cell may hold density where that is below r_outer).
+    The cells' corners' noise is found ``slab`` cells a task (default ``SLAB_CELLS``)."""
     n = np.array(grid.shape)
     k = cells - ext_lo  # grid cell indices (z, y, x), beyond the grid too
-    starts = list(range(0, len(k), SLAB_CELLS))
-    parts = map_chunks(lambda s: [_main_range(p, grid, k[s:s + SLAB_CELLS]) for p in plans], starts, threads=threads)
-    hit = np.zeros(len(k), dtype=bool)
+    slab = slab or SLAB_CELLS
+    starts = list(range(0, len(k), slab))
+    parts = map_chunks(lambda s: [_main_range(p, grid, k[s:s + slab]) for p in plans], starts, threads=threads)
+    least = np.full(len(k), np.inf, dtype=np.float32)
     for i, p in enumerate(plans):
         n0 = np.concatenate([part[i][0] for part in parts]) if parts else np.zeros(0, int)
         n1 = np.concatenate([part[i][1] for part in parts]) if parts else np.zeros(0, int)
@@ -305,11 +322,12 @@ def _holding(grid, V, plans, cells, ext_lo, m, limit, threads=None):
         mm[p.main], el[p.main] = n[p.main], 0  # along the main axis: the nodes themselves
         W = np.moveaxis(_box_floor(V, el, mm, lo, hi), p.main, 0)
         rest = np.delete(cells, p.main, axis=1)
-        hit |= _run_floor(W, n0, n1, rest) < limit
-    return hit
+        np.minimum(least, _run_floor(W, n0, n1, rest), out=least)
+    return least
 
 
 SUBCELLS = 2  # a cell that may hold density is looked at again as SUBCELLS**3 sub-cells
+SUBCELL_DEPTH = 4  # cells: how far below r_outer a cell's least node value may lie and it still be cut
 
 
 def _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
@@ -320,6 +338,14 @@ def _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
     cell are bounded tighter. None if there are none."""
     if not len(held):
         return None
+    K = SUBCELLS
+
+    return Subcells(held, _subcell_marks(grid, V, texs, seed, time, held, glo, ghi, limit, threads), K)
+
+
+def _subcell_marks(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
+    """``_subcells``' test on the cells ``held``: (cells, K**3) booleans, True where a sub-cell
+    may hold density."""
     K = SUBCELLS
     n = np.array(grid.shape)
     # The nodes any lookup from these cells can reach, a node more on each side (clamped: off
@@ -332,8 +358,11 @@ def _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
     j = np.argwhere(np.ones((K, K, K), dtype=bool))  # (jz, jy, jx) in the order Subcells reads
     cells = (((held - a0) * K)[:, None, :] + j[None]).reshape(-1, 3)
     zero = np.zeros(3, dtype=int)
-    hit = _holding(sub, fine_v, plans, cells, zero, np.array(fine_v.shape) - 1, limit, threads)
-    return Subcells(held, hit.reshape(len(held), K ** 3), K)
+    # A task a thread, each a run of whole cells in order (z first): sub-cells share their
+    # nodes with their neighbours' there, where small slabs would find each node three times.
+    slab = -(-len(cells) // (threads or THREADS))
+    least = _least(sub, fine_v, plans, cells, zero, np.array(fine_v.shape) - 1, threads, slab)
+    return (least < limit).reshape(len(held), -1)
 
 
 def _refined(V, K):
