@@ -235,16 +235,31 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
         return march_media(org, dirs, mds, jit, m.get("skip", True), eps, progress=tick, threads=threads,
                            bounds=bounds)
 
-    def march_pixels(idx, share=(0.0, 1.0)):  # idx: flat pixel indices, or None for all
+    bg = checked["image"].get("background")
+
+    def finish(rgba):  # premultiplied (n, 4) -> the image's pixels, float32
+        if bg is not None:
+            out = rgba.astype(np.float32)
+            out[:, :3] = rgba[:, :3] + (1.0 - rgba[:, 3:4]) * np.asarray(bg, dtype=np.float64)
+            out[:, 3] = 1.0
+            return out
+        a = rgba[:, 3:4]  # straight alpha for files, divided in float64 and stored as float32 in one pass
+        out = np.zeros(rgba.shape, dtype=np.float32)
+        np.divide(rgba[:, :3], a, out=out[:, :3], where=a > 0)
+        out[:, 3:] = a
+        return out
+
+    def march_pixels(idx, share=(0.0, 1.0), then=None):  # idx: flat pixel indices, or None for all
         a, b = share
         tick = None if rest is None else (lambda f: rest(a + (b - a) * f))
         count = W * H if idx is None else len(idx)
         if processes.enabled() and THREADS > 1 and count >= FORK_PIXELS:
             # the skip bounds chosen for the whole call, its pixels standing for its rays
             bounds = [bound_for(md, count) for md in mds] if m.get("skip", True) else None
-            rgba, st = _forked_pixels(march_tile, bounds, W * H, idx, tick)
+            rgba, st = _forked_pixels(march_tile, bounds, W * H, idx, tick, then)
         else:
             rgba, st = march_tile(idx, tick)
+            rgba = rgba if then is None else then(rgba)
         for key in stats:
             stats[key] += st[key]
         return rgba
@@ -257,20 +272,10 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
                                            for md, box in zip(mds, boxes))
     if levels:
         img, marched = refine(march_pixels, W, H, adaptive["tolerance"], levels)
-    else:
-        img, marched = march_pixels(None).reshape(H, W, 4), W * H
+        img = finish(img.reshape(-1, 4)).reshape(H, W, 4)
+    else:  # every pixel: each tile finishes its own
+        img, marched = march_pixels(None, then=finish).reshape(H, W, 4), W * H
     t_march = time.perf_counter() - t1
-    bg = checked["image"].get("background")
-    if bg is not None:
-        img = img.copy()
-        img[..., :3] += (1.0 - img[..., 3:4]) * np.asarray(bg, dtype=np.float64)
-        img[..., 3] = 1.0
-    else:  # straight alpha for files, divided in float64 and stored as float32 in one pass
-        a = img[..., 3:4]
-        out = np.zeros(img.shape, dtype=np.float32)
-        np.divide(img[..., :3], a, out=out[..., :3], where=a > 0)
-        out[..., 3:] = a
-        img = out
     names = checked.get("names") or [objects.default_name(scene, 0)]
     each = [{"name": name, "field_seconds": md.t_field, "grid": md.field.grid.shape,
              "voxel_size": float(md.field.grid.spacing.min()), "step": md.step, "stride": md.stride,
@@ -285,21 +290,32 @@ def render(scene, field=None, frame=None, cache=None, progress=None):
 FORK_PIXELS = 2 * PARALLEL_FROM  # pixels a call marches from which tiles of them fork (about half meet the box)
 
 
-def _forked_pixels(march_tile, bounds, total, idx, tick):
+def _forked_pixels(march_tile, bounds, total, idx, tick, then=None):
     """``march_tile`` over the pixels (flat indices ``idx``, None: all ``total``) in ``THREADS``
     interleaved tiles of them, each in its own process but the first (``core.field.processes``):
-    the rays' setup (their directions and boxes) and every object's march split with them.
-    The skip ``bounds`` (None: no skipping) are built first, here, once. Returns (rgba, stats)."""
+    the rays' setup (their directions and boxes) and every object's march split with them,
+    and ``then(rgba) -> pixels (float32)`` if given. The skip ``bounds`` (None: no skipping)
+    are built first, here, once (their sub-cells a part a tile). Returns (rgba, stats)."""
     pix = np.arange(total) if idx is None else np.asarray(idx)
     for bound in bounds or []:
         bound.grid()
-    rgba = processes.shared_array((len(pix), 4))
+    rgba = processes.shared_array((len(pix), 4), np.float64 if then is None else np.float32)
     tiles = [slice(i, None, THREADS) for i in range(THREADS)]
 
     def tile(i, report):
-        rgba[tiles[i]], st = march_tile(pix[tiles[i]], report, threads=1, bounds=bounds)
+        for bound in bounds or []:  # a new frame's sub-cells: a part each, found side by side
+            bound.fill(i, THREADS)
+        part, st = march_tile(pix[tiles[i]], report, threads=1, bounds=bounds)
+        rgba[tiles[i]] = part if then is None else then(part)
         return st
-    return rgba, merged_stats(processes.fork_map(tile, range(THREADS), tick))
+    ok = False
+    try:
+        stats = processes.fork_map(tile, range(THREADS), tick)
+        ok = True
+    finally:
+        for bound in bounds or []:
+            bound.settle(ok)
+    return rgba, merged_stats(stats)
 
 
 def render_frames(scene, cache=None, frames=None, progress=None):

@@ -21,6 +21,7 @@ import numpy as np
 from ..field.cache import fingerprint
 from ..field.distance.band import edt_squared_band
 from ..field.grid import Grid, _window_min_axis, lattice_corner, swept_minimum
+from ..field import processes
 from ..field.parallel import THREADS, map_chunks
 from ..texture.chain import displacement_box
 from ..texture.operations import OPS
@@ -72,6 +73,17 @@ class SkipBound:
 
     def lattice(self, axes):
         return lattice_corner(self.grid(), axes, outside=self.outside)
+
+    def fill(self, part, parts):
+        """Find part ``part`` of ``parts`` of the sub-cells' marks here, the rest being found in
+        other processes (``core.render.frame``'s forked tiles, each its part before marching)."""
+        if self.grid() is not None and self._subcells is not None:
+            self._subcells.fill(part, parts, threads=1)
+
+    def settle(self, ok):
+        """After the processes that ``fill``ed parts: their marks are all found (``ok``)."""
+        if self._subcells is not None:
+            self._subcells.settle(ok)
 
     def _read(self, n, coordinate):
         """The padded table (``_padded``) at the points whose world coordinate along axis a,
@@ -131,15 +143,40 @@ def _padded(grid, outside, subcells=None):
 
 class Subcells:
     """Which of the K**3 sub-cells of some grid cells (``cells`` (n, 3), z, y, x) may hold
-    density (``marks`` (n, K**3), sub-cell (jz, jy, jx) at (jz K + jy) K + jx)."""
+    density (``marks`` (n * K**3,), sub-cell (jz, jy, jx) of cell i at i K**3 + (jz K + jy) K
+    + jx), found by ``test(cells) -> (len(cells), K**3)`` on first need, all at once or a part
+    a process (``fill``): until found a sub-cell reads as holding density, so a bound that
+    reads marks another process is still writing (shared memory) is still a bound."""
 
-    def __init__(self, cells, marks, K):
-        self.cells, self.marks, self.K = cells, np.ascontiguousarray(marks).reshape(-1), K
+    def __init__(self, cells, K, test, order):
+        self.cells, self.K, self._test, self._order = cells, K, test, order
+        n = len(cells) * K ** 3
+        self.marks = processes.shared_array(n, dtype=bool) if processes.enabled() else np.empty(n, dtype=bool)
+        self.marks[:] = True
+        self._found = None  # None: not yet; "all"; or the part this process found (others find the rest)
+        self._lock = threading.Lock()
+
+    def fill(self, part=0, parts=1, threads=None):
+        """Find the marks of part ``part`` of ``parts`` (cells split along the axis lookups move
+        least along), unless found; with parts > 1 the others are found elsewhere."""
+        with self._lock:
+            if self._found is not None:
+                return
+            rows = np.array_split(self._order, parts)[part]
+            self.marks.reshape(len(self.cells), -1)[rows] = self._test(self.cells[rows], threads)
+            self._found = "all" if parts == 1 else part
+
+    def settle(self, ok):
+        """After the processes that shared ``fill``: all found (``ok``), or found again on next need."""
+        with self._lock:
+            if self._found != "all":
+                self._found = "all" if ok else None
 
     def holds(self, slot, axes):
         """Whether the sub-cells of points in cells ``slot`` may hold density; ``axes`` are
         the points' (x, y, z) continuous indices (any whole-number shift: only their
         fractions are read)."""
+        self.fill()
         K = self.K
         at = slot.astype(np.intp) * K ** 3
         for a, i in enumerate(axes):  # world axis a is grid axis 2 - a: weight K**a
@@ -282,7 +319,12 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     m = n - 1 + ext_lo + ext_hi  # cells of the extended lattice per axis
     V = np.asarray(grid.values, dtype=np.float32)
     limit = r_outer + 1e-6 * (1 + abs(r_outer))  # the trilinear blend rounds by far less
-    cells = np.argwhere(_box_floor(V, ext_lo, m, _floor(glo), _ceil(ghi)) < limit)
+    # The cells the whole displacement box lets hold density: the same at every frame.
+    key = ("fine cells", tuple(glo), tuple(ghi), limit)
+    if key not in field.memo:
+        _keep(field.memo, "fine cells kept", key, np.argwhere(_box_floor(V, ext_lo, m, _floor(glo), _ceil(ghi)) < limit),
+              COARSE_KEPT)
+    cells = field.memo[key]
     least = _least(grid, V, plans, cells, ext_lo, m, threads)
     hit = least < limit
     cells, least = cells[hit], least[hit]
@@ -335,12 +377,14 @@ def _subcells(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
     density): each cut into K**3 (K = ``SUBCELLS``) and the same test made on each, on the
     field's trilinear blend at the sub-cells' nodes (exact: on a sub-cell the blend is the
     trilinear blend of its corners) around them, where the warp's offsets over a smaller
-    cell are bounded tighter. None if there are none."""
+    cell are bounded tighter, on first need (``Subcells.fill``). None if there are none."""
     if not len(held):
         return None
-    K = SUBCELLS
 
-    return Subcells(held, _subcell_marks(grid, V, texs, seed, time, held, glo, ghi, limit, threads), K)
+    def test(cells, threads=threads):
+        return _subcell_marks(grid, V, texs, seed, time, cells, glo, ghi, limit, threads)
+    axis = int(np.argmin(_ceil(ghi) - _floor(glo)))  # halves along it need the least margin
+    return Subcells(held, SUBCELLS, test, np.argsort(held[:, axis], kind="stable"))
 
 
 def _subcell_marks(grid, V, texs, seed, time, held, glo, ghi, limit, threads=None):
