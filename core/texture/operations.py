@@ -308,25 +308,27 @@ FUR_CUT = 4.0
 
 
 def _fur_roots(base, lam, seed):
-    """The roots of the 2 x 2 x 2 cells from each ``base`` cell, relative to the least
-    corner ``lo * lam`` of the cells (``lo`` = ``base.min(axis=0)``): a list of 8 (x, y, z)
-    column triples, one per corner.
+    """The roots of the 2 x 2 x 2 cells from each ``base`` cell (three int64 columns x, y, z),
+    relative to the least corner ``lo * lam`` of the cells: (a list of 8 (x, y, z) column
+    triples, one per corner; ``lo``).
 
     Each cell's root is its corner plus ``hash01`` of the cell, in units of ``lam``.
     Points close together share their cells, so when the box of cells is no bigger than
     the points are many each cell is hashed once and the corners gather from that table.
+    (Columns, not (n, 3) rows: NumPy reduces a column 4x faster than an axis of rows.)
     """
-    lo = base.min(axis=0)
-    dims = base.max(axis=0) - lo + 2
-    local = base - lo
-    if np.prod(dims.astype(np.float64)) <= max(len(base), 4096):
+    lo = np.array([c.min() for c in base])
+    dims = np.array([c.max() for c in base]) - lo + 2
+    local = [c - k for c, k in zip(base, lo)]
+    if np.prod(dims.astype(np.float64)) <= max(len(base[0]), 4096):
         cells = np.stack(np.meshgrid(*[np.arange(k) for k in dims], indexing="ij"), axis=-1).reshape(-1, 3)
         table = (cells + hash01(cells + lo, seed)) * lam
         cols = [np.ascontiguousarray(table[:, i]) for i in range(3)]
-        flat = (local[:, 0] * dims[1] + local[:, 1]) * dims[2] + local[:, 2]
-        return [[c.take(flat + (a * dims[1] + b) * dims[2] + e) for c in cols] for a, b, e in np.ndindex(2, 2, 2)]
+        flat = (local[0] * dims[1] + local[1]) * dims[2] + local[2]
+        return [[c.take(flat + (a * dims[1] + b) * dims[2] + e) for c in cols] for a, b, e in np.ndindex(2, 2, 2)], lo
+    local = np.stack(local, axis=1)
     roots = [(local + corner + hash01(local + corner + lo, seed)) * lam for corner in np.ndindex(2, 2, 2)]
-    return [[r[:, i] for i in range(3)] for r in roots]
+    return [[r[:, i] for i in range(3)] for r in roots], lo
 
 
 def _fur(st, D, ctx):
@@ -360,9 +362,9 @@ def _fur(st, D, ctx):
     ang = 2 * np.pi * curl * h
     wind = 0.5 * lam * np.minimum(h / L, 1.0)
     wc, ws = wind * np.cos(ang), wind * np.sin(ang)
-    base = np.stack([np.floor((p[:, i] - h * n[i]) / lam - 0.5) for i in range(3)], axis=1).astype(np.int64)
-    corners = _fur_roots(base, lam, seed)
-    lo = base.min(axis=0) * lam  # roots are relative to it, so no large coordinates cancel
+    base = [np.floor((p[:, i] - h * n[i]) / lam - 0.5).astype(np.int64) for i in range(3)]
+    corners, lo = _fur_roots(base, lam, seed)
+    lo = lo * lam  # roots are relative to it, so no large coordinates cancel
     v = [p[:, i] - lo[i] - (wc * t1[i] + ws * t2[i]) for i in range(3)]
     vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
     best = np.full(len(p), np.inf)
