@@ -381,15 +381,17 @@ def test_a_thin_inner_surface_is_found_where_a_plain_stride_misses_it(rng):
 
 
 def test_a_march_within_the_room_is_the_whole_march_s_image(rng):
-    """Given where D can be non-zero along each ray (``within``: here the ball's box), the
-    march starts and ends near it on the same lattice: the same bits, with and without
-    skipping and jitter, for fewer bound lookups and samples."""
+    """Given where D can be non-zero along each ray (``within``: here exactly the ball where
+    it is, so a march starting or ending a lattice point too late or too early loses
+    density), the march starts and ends near it on the same lattice: the same bits, with and
+    without skipping and jitter, for fewer bound lookups and samples."""
     n = 400
     o, d = _ball_rays(rng, n)
     tn, tf = np.full(n, 0.5), np.full(n, 9.0)
-    t_in, t_out = ray_box(o, d, np.full(3, -1.0), np.full(3, 1.0))
-    miss = ~(t_in < t_out)
-    t_in[miss], t_out[miss] = np.inf, -np.inf
+    b = np.einsum("ij,ij->i", o, d)  # |o + t d| = 1: t = -b -+ sqrt(b^2 - |o|^2 + 1)
+    disc = b * b - np.einsum("ij,ij->i", o, o) + 1.0
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t_in, t_out = np.where(disc > 0, -b - root, np.inf), np.where(disc > 0, -b + root, -np.inf)
     asked = []
 
     def skip(p):
