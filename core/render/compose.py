@@ -32,9 +32,7 @@ def _intervals(org, dirs, boxes):
         far.append(b)
     if len(boxes) == 1:  # one object: its columns as they are
         return near[0][:, None], far[0][:, None]
-    if not boxes:
-        return np.empty((len(dirs), 0)), np.empty((len(dirs), 0))
-    return np.stack(near, axis=1), np.stack(far, axis=1)
+    return (np.stack(near, axis=1), np.stack(far, axis=1)) if boxes else (np.empty((len(dirs), 0)),) * 2
 
 
 def clusters(tn, tf):

@@ -7,9 +7,10 @@ grid on the field's cells and read at p's cell (``SkipBound``):
 * ``fine``: the offset a warp can make over each cell, from its noise at the cell's corners
   (``core.texture.operations.Op.cells``). A fire's turbulence reaches its peak in few
   places: where its first octaves are low, the lookups move less than the box says, and
-  most of a flame's envelope is found empty. It costs a pass over the cells near the
-  surface per frame, so the march asks for it when the frame has rays to save
-  (``worth_fine``), and takes the larger of the two.
+  most of a flame's envelope is found empty; the cells it leaves marked are tested again
+  as sub-cells (``Subcells``). It costs a pass over the cells near the surface per frame,
+  so the march asks for it when the frame has rays to save (``bound_for``), and takes the
+  larger of the two.
 """
 from __future__ import annotations
 
@@ -77,7 +78,8 @@ class SkipBound:
     def fill(self, part, parts):
         """Find part ``part`` of ``parts`` of the sub-cells' marks here, the rest being found in
         other processes (``core.render.frame``'s forked tiles, each its part before marching)."""
-        if self.grid() is not None and self._subcells is not None:
+        self.grid()
+        if self._subcells is not None:
             self._subcells.fill(part, parts, threads=1)
 
     def settle(self, ok):
@@ -117,6 +119,7 @@ class SkipBound:
                 empty = ~self._subcells.holds(slot, [np.take(i, marked) for i in axes])
                 out[marked[empty]] = 0.0
         return out
+
 
 def _padded(grid, outside, subcells=None):
     """``SkipBound``'s lookup table: the grid's values with a layer of ``outside`` around them,
@@ -306,7 +309,7 @@ def fine_grid(field, texs, r_outer, seed, time, coarse_bound, threads=None):
     cells' centres less one cell diagonal away: the exact distance transform of the
     non-empty cells (``edt_squared_band``, out to ``FINE_BAND`` diagonals) less the
     diagonal bounds the jump, and changes by at most a diagonal more than p moves, as the
-    coarse bound does. Returns the bound's grid.
+    coarse bound does. Returns the bound's grid and its marked cells' ``Subcells`` (or None).
     """
     grid, old = field.grid, coarse_bound.grid()
     h = grid.spacing  # (z, y, x)
